@@ -195,7 +195,8 @@ def test_stencil_visits_each_neighbour_cell_pair_once():
 def test_interior_then_rest_equals_one_pass(periodic, shear, n_passes):
     """refresh_pairs (interior pairs first, then the rest once the ghosts are in; Lees-Edwards
     gives one rank ghosts) visits the same pairs as refresh + pair, ends in the same particle
-    order, and gives the same forces; without ghosts it is one pass."""
+    order, and gives the same forces; without ghosts it is one pass. So do the pairs with a
+    ghost and then the others (Newton mode's order)."""
     box = (6.0, 7.0, 5.0)
     x, v, ids, types = random_particles(box, seed=9)
     key = rng.step_key(2, 4)
@@ -217,6 +218,12 @@ def test_interior_then_rest_equals_one_pass(periodic, shear, n_passes):
     f2 = q.f[rows][np.argsort(q.id[rows])]
     assert acc2[pairs.NPAIRS] == acc1[pairs.NPAIRS] > 0
     assert np.abs(f2 - f1).max() < 1e-12 and np.allclose(acc2, acc1, rtol=1e-12, atol=1e-9)
+    q.f[: q.n] = 0.0
+    acc2[:] = 0.0
+    for part in ("ghost", "local"):
+        pair_pass(pairs.pair_loop_args(s2.grid, s2.cell_start, part))
+    f3 = q.f[rows][np.argsort(q.id[rows])]
+    assert acc2[pairs.NPAIRS] == acc1[pairs.NPAIRS] and np.abs(f3 - f1).max() < 1e-12
 
 
 def test_sort_by_cell_is_a_canonical_permutation():
@@ -283,3 +290,22 @@ def test_per_particle_virial_adds_up_to_the_total():
         total = pvir[rows].sum(0)
         assert np.allclose(total, acc[[pairs.VXX, pairs.VYY, pairs.VZZ, pairs.VXY, pairs.VXZ, pairs.VYZ]],
                            rtol=1e-10, atol=1e-9)
+
+
+def test_remove_keeps_every_array_of_the_other_rows_together():
+    from couplet.solvers.particles.state import Particles
+
+    n = 10
+    x = np.arange(3.0 * n).reshape(n, 3)
+    p = Particles(4, separate_vt=True)
+    p.set_local(x, -x, np.arange(n), np.arange(n) % 3)
+    p.vt_store[:n] = 2 * x
+    p.f[:n] = 3 * x
+    p.remove(np.array([1, 4, 8, 9]))         # holes below the tail, and tail rows that go
+    keep = np.array([0, 2, 3, 5, 6, 7])
+    assert p.n == p.n_local == len(keep)
+    rows = np.argsort(p.id[: p.n])
+    assert np.array_equal(p.id[rows], keep) and np.array_equal(p.type[rows], keep % 3)
+    for arr, scale in ((p.x, 1), (p.v, -1), (p.vt_store, 2), (p.f, 3)):
+        assert np.array_equal(arr[rows], scale * x[keep])
+    assert np.all(p.wlocal[: p.n] == 1.0)

@@ -62,7 +62,7 @@ class DPDSimulation:
                               f" {P.shear_rate}); use integrator = 'vv' or ranks = 1")
         try:
             self.system = ParticleSystem(comm, P.box, P.periodic, P.rc, shear_rate=P.shear_rate, grid=P.grid,
-                                         separate_vt=self.vv and P.lambda_ != 0.5, timeout=timeout)
+                                         separate_vt=self.vv and P.lambda_ != 0.5, timeout=timeout, newton=True)
         except DecompositionError as exc:
             raise ConfigError(f"domains.dpd.params.{exc}") from None
         self.dec = self.system.dec
@@ -158,13 +158,14 @@ class DPDSimulation:
         def pair_pass(grid_args):
             if stress and len(self.pvir) < p.n:                     # ghosts arrived: room for their rows
                 self.pvir = np.concatenate([self.pvir, np.zeros((p.capacity - len(self.pvir), 6))])
-            loop(*grid_args, p.x, p.wlocal, rc2, data(), par, p.f, acc, self.pvir if stress else sysm._no_pvir)
+            loop(*grid_args, p.x, sysm.pair_weights(), rc2, data(), par, p.f, acc,
+                 self.pvir if stress else sysm._no_pvir)
 
+        ghost_sums = (lambda: [self.pvir]) if stress else tuple        # noqa: E731
         if refresh_at is None:
-            p.f[: p.n] = 0.0
-            pair_pass(pairs.pair_loop_args(sysm.grid, sysm.cell_start))
+            sysm.pairs_now(pair_pass, ghost_sums)
         else:
-            sysm.refresh_pairs(refresh_at, pair_pass)
+            sysm.refresh_pairs(refresh_at, pair_pass, ghost_sums)
         if P.body_force != 0.0:
             fluid = p.type[: p.n] < self.n_fluid
             g = np.full(p.n, P.body_force)

@@ -11,8 +11,10 @@ neighbours), then the *boundary* local cells, then the ghost cells; inside a cla
 (cx * ny + cy) * nz + cz, so a z-run of one column is contiguous. Sorted by cell, a rank's own
 particles are rows [0, n_local) and the ghosts follow; and the pairs among interior cells
 can be computed before the ghosts (and the immigrants, which land in boundary cells) arrive
-(`pair_loop_args(..., part="interior")`, then `part="rest"`). Without ghost layers every cell is
-interior and the numbering is the plain one.
+(`pair_loop_args(..., part="interior")`, then `part="rest"`). Cut the other way, the pairs with a
+ghost (`part="ghost"`) complete the forces on the ghosts, which Newton mode sends back while the
+others (`part="local"`) run. Without ghost layers every cell is interior and the numbering is the
+plain one.
 
 The stencil table lists, for every home cell, its forward neighbours (the home cell itself from
 i+1 on, z+1, and the four columns (1,-1), (1,0), (1,1), (0,1) at z-1..z+1) as *segments*:
@@ -53,7 +55,7 @@ class CellGrid:
     cell_index: np.ndarray = None   # [n_cells] number of the cell at plain index (cx * ny + cy) * nz + cz
     n_interior: int = 0             # cells [0, n_interior) are interior, [n_interior, n_local_cells) boundary
     n_local_cells: int = 0
-    parts: dict = None              # "interior" / "rest": (seg_ptr, c0, c1, self, shift, home_pairs)
+    parts: dict = None              # "interior", "rest", "ghost", "local": (seg_ptr, c0, c1, self, shift, home_pairs)
 
     @classmethod
     def build(cls, lo, hi, rc, ghost_lo, ghost_hi, wrap, length):
@@ -82,12 +84,16 @@ class CellGrid:
         (grid.seg_ptr, grid.seg_c0, grid.seg_c1, grid.seg_self,
          grid.seg_shift) = stencil_table(grid.ncell, grid.local_lo, grid.local_hi,
                                          grid.wrap.astype(np.int64), grid.length, order, grid.cell_index, cell_class)
-        # the two parts of the table: pairs among interior cells, and all the others
+        # the table cut in two parts twice: pairs among interior cells and the rest; pairs with a
+        # ghost and those without (a segment is a run of cells of one class)
         home = np.repeat(np.arange(grid.n_cells), np.diff(grid.seg_ptr))
         inner = (klass[home] == 0) & (klass[grid.seg_c0] == 0)
+        ghostly = (klass[home] == 2) | (klass[grid.seg_c0] == 2)
         grid.parts = {}
         for name, mask, pairs_at_home in (("interior", inner, grid.home_local & (klass == 0)),
-                                          ("rest", ~inner, grid.home_local & (klass != 0))):
+                                          ("rest", ~inner, grid.home_local & (klass != 0)),
+                                          ("ghost", ghostly, np.zeros(grid.n_cells, bool)),
+                                          ("local", ~ghostly, grid.home_local)):
             ptr = np.zeros(grid.n_cells + 1, np.int64)
             ptr[1:] = np.cumsum(np.bincount(home[mask], minlength=grid.n_cells))
             grid.parts[name] = (ptr, grid.seg_c0[mask].copy(), grid.seg_c1[mask].copy(), grid.seg_self[mask].copy(),

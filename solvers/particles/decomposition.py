@@ -10,6 +10,13 @@ same arithmetic on every rank. Per axis:
   received from the neighbour bricks (a brick that is its own neighbour copies);
 - not periodic (walls): like a split axis inside the box, nothing beyond the box faces.
 
+*Newton mode* (`newton=True`, taken where exactly one axis has ghost layers, it is split and
+Lees-Edwards is off): the ghost layer is kept on the upper side only, so each pair across a face
+is computed once, by the rank below it, and `add_ghost_sums` returns the forces on the ghosts to
+their owners. That halves the ghosts and the cross-rank pairs, for pair forces that are equal and
+opposite (DPD, LJ), not for quantities every particle must sum over all its neighbours (SPH
+densities).
+
 Ghosts are exchanged axis by axis (x, then y with the x-ghosts, then z), so edge and corner
 ghosts arrive without diagonal messages. Migration is staged the same way; a particle may move
 at most one brick per step. Lees-Edwards (flow along x, gradient along y, shear rate gdot):
@@ -18,9 +25,10 @@ delta = U t mod Lx. Under Lees-Edwards the flow axis x may not be split.
 
 `exchange` is `start_exchange` (all but the last axis's messages received; those sent) and
 `finish_exchange` (received): between the two a solver computes what needs no ghosts. A send is
-waited for only before the next message or collective (`wait_sends`), not at once, which would cost
-a round trip per step. Every wait has a timeout; an idle rank polls briefly, then naps (a spinning
-core slows its sibling on a shared machine).
+waited for only before a collective (`wait_sends`), not at once, which would cost a round trip per
+step; the next message only releases the buffers of the sends that have completed. Every wait has
+a timeout; an idle rank polls briefly, then naps (a spinning core slows its sibling on a shared
+machine).
 """
 from __future__ import annotations
 
@@ -33,6 +41,8 @@ from .cells import CellGrid
 
 TAG_TO_LO, TAG_TO_HI = 301, 302
 TAG_VALUES = 2                 # added to the two tags above for messages of ghost values
+TAG_SUMS = 4                   # and for the sums on ghosts returned to their owners
+MAX_SENDS_IN_FLIGHT = 8  # more unfinished sends than this and the oldest is waited for
 SPIN_S = 3e-4          # poll this long before napping (a neighbour in step answers within microseconds)
 NAP_S = 1e-5           # then sleep this long between polls (the kernel rounds it up to some 50 us)
 
@@ -78,7 +88,8 @@ class Decomposition:
     periodic: per axis; lees_edwards: shear rate (None: off), flow x, gradient y.
     """
 
-    def __init__(self, comm, box, periodic, rc, shear_rate=None, grid=None, timeout: float = 120.0):
+    def __init__(self, comm, box, periodic, rc, shear_rate=None, grid=None, timeout: float = 120.0,
+                 newton: bool = False):
         self.comm = comm if (comm is not None and comm.size > 1) else None
         self.size = 1 if self.comm is None else self.comm.size
         self.rank = 0 if self.comm is None else self.comm.rank
@@ -116,8 +127,16 @@ class Decomposition:
             self.wrap[1] = False
         ghost_axis = ~self.wrap
         first, last = self.coords == 0, self.coords == self.dims - 1
-        self.ghost_lo = ghost_axis & (self.periodic | ~first)
+        self.ghost_lo = ghost_axis & (self.periodic | ~first)     # a ghost layer below / above the brick
         self.ghost_hi = ghost_axis & (self.periodic | ~last)
+        self.band_lo = self.ghost_lo.copy()      # send the band within rc of the lower / upper face
+        self.band_hi = self.ghost_hi.copy()
+        ghost_axes = np.flatnonzero(self.ghost_lo | self.ghost_hi)
+        self.newton_axis = None
+        if newton and not self.le and len(ghost_axes) == 1 and self.dims[ghost_axes[0]] > 1:
+            a = self.newton_axis = int(ghost_axes[0])
+            self.ghost_lo[a] = False             # the rank below computes the pairs across the lower face
+            self.band_hi[a] = False
         self.neighbours = {}
         for d in range(3):
             for side, step in ((0, -1), (1, 1)):
@@ -128,6 +147,14 @@ class Decomposition:
     # ------------------------------------------------------------------ geometry
     def cell_grid(self) -> CellGrid:
         return CellGrid.build(self.lo, self.hi, self.rc, self.ghost_lo, self.ghost_hi, self.wrap, self.box)
+
+    @property
+    def newton(self) -> bool:
+        return self.newton_axis is not None
+
+    def _ghost_route(self, d) -> bool:
+        """Whether ghosts come in or go out across a face along d."""
+        return bool(self.ghost_lo[d] or self.ghost_hi[d] or self.band_lo[d] or self.band_hi[d])
 
     def le_offset(self, t: float) -> float:
         """Lees-Edwards displacement of the image above the box at time t (0 when off)."""
@@ -171,7 +198,7 @@ class Decomposition:
             if migrate and fold.any():
                 _fold(p.x[: p.n], p.v[: p.n], p.vt[: p.n], p.separate_vt, fold, self.box, self.le, delta, U)
             axes = [d for d in range(3)
-                    if (self.dims[d] > 1 and migrate) or (ghosts and (self.ghost_lo[d] or self.ghost_hi[d]))]
+                    if (self.dims[d] > 1 and migrate) or (ghosts and self._ghost_route(d))]
             pending = None
             for d in axes:
                 if pending is not None:
@@ -202,7 +229,8 @@ class Decomposition:
         image_hi = -1.0 if self.periodic[d] and self.coords[d] == self.dims[d] - 1 else 0.0
         to_lo, to_hi, leave, stay = _select_pack(
             p.x, p.v, p.vt, p.separate_vt, p.id, p.type, p.wlocal, p.n, d, self.lo[d], self.hi[d], self.rc,
-            split, send_lo, send_hi, bool(ghosts and self.ghost_lo[d]), bool(ghosts and self.ghost_hi[d]), ghosts,
+            split, send_lo, send_hi, bool(ghosts and self.band_lo[d]), bool(ghosts and self.band_hi[d]),
+            bool(ghosts and self.ghost_lo[d]), bool(ghosts and self.ghost_hi[d]),
             image_lo, image_hi, self.box, self.le and d == 1, delta, U)
         p.make_ghosts(stay)                       # emigrants still within rc stay here as ghosts
         p.remove(leave)
@@ -241,14 +269,56 @@ class Decomposition:
         ghosts = np.flatnonzero(p.wlocal[:n] < 0.5)
         ghosts = ghosts[np.argsort(p.id[ghosts], kind="stable")]        # ghost rows by id
         for d in range(3):
-            if not (self.ghost_lo[d] or self.ghost_hi[d]):
+            if not self._ghost_route(d):
                 continue
             rows_lo, rows_hi = _value_band(p.x, p.wlocal, n, d, self.lo, self.hi, self.rc,
-                                           bool(self.ghost_lo[d]), bool(self.ghost_hi[d]))
+                                           bool(self.band_lo[d]), bool(self.band_hi[d]))
             bufs = [np.concatenate([p.id[rows, None].astype(np.float64), vals[rows]], axis=1)
                     for rows in (rows_lo, rows_hi)]
             for buf in self._collect(self._post(d, bufs[0], bufs[1], TAG_VALUES), "ghost values"):
                 _assign_by_id(ghosts, p.id[ghosts], buf, vals)
+
+    def add_ghost_sums(self, p, arrays) -> None:
+        """Newton mode: add the ghost rows of each array ([n, k] floats with the rows of p: forces,
+        per-particle virials) to their owners' rows (the ghost rows keep their values).
+
+        Ghosts are the rows from n_local on (as after a sort). Each lies above the brick along the
+        Newton axis, is owned by the upper neighbour and lies within rc of that owner's lower
+        face: the sums go up as (id, values), and a brick adds what comes from below to its own
+        rows of the same id in its lower band. `start_ghost_sums` and `finish_ghost_sums` are
+        the two halves (work that does not touch the ghost rows can run between them)."""
+        self.finish_ghost_sums(p, self.start_ghost_sums(p, arrays))
+
+    def start_ghost_sums(self, p, arrays):
+        """Send the ghost rows' sums up (Newton mode; None otherwise): returns what
+        `finish_ghost_sums` needs."""
+        a = self.newton_axis
+        if a is None:
+            return None
+        n0, n = p.n_local, p.n
+        cols = [arr[:n].reshape(n, -1) for arr in arrays]
+        if not all(np.may_share_memory(c, arr) for c, arr in zip(cols, arrays)):
+            raise ValueError("add_ghost_sums: arrays must be contiguous arrays with the rows of p")
+        up = np.concatenate([p.id[n0:n, None].astype(np.float64)] + [c[n0:] for c in cols], axis=1)
+        return self._post(a, up[:0], up, TAG_SUMS), cols
+
+    def finish_ghost_sums(self, p, started) -> None:
+        """Add the sums that came from below to their rows."""
+        if started is None:
+            return
+        posted, cols = started
+        a = self.newton_axis
+        _, from_lo = self._collect(posted, "ghost forces")
+        if len(from_lo) == 0:
+            return
+        rows = _match_ids(p.id, _lower_band(p.x, p.n_local, a, self.lo[a] + self.rc), from_lo)
+        if rows is None:
+            raise DecompositionError("ghost sums: a ghost's owner does not have it within rc of its lower"
+                                     f" face along {'xyz'[a]}")
+        col = 1
+        for c in cols:
+            _add_rows(c, rows, from_lo, col)
+            col += c.shape[1]
 
     # ------------------------------------------------------------------ messages
     def _post(self, d, to_lo, to_hi, tag=0):
@@ -256,7 +326,7 @@ class Decomposition:
         nlo, nhi = self.neighbours[d, 0], self.neighbours[d, 1]
         if self.comm is None or (nlo == self.rank and nhi == self.rank):
             return d, None, (to_lo, to_hi), tag     # my own images: what I send down arrives from above
-        self.wait_sends()
+        self._forget_completed_sends()
         to_lo = np.ascontiguousarray(to_lo)
         to_hi = np.ascontiguousarray(to_hi)
         sends = [self.comm.Isend(to_lo, dest=nlo, tag=TAG_TO_LO + tag),
@@ -285,10 +355,21 @@ class Decomposition:
             return all(v is not None for v in pending.values())
 
         self._poll(arrived, f"{what} along {'xyz'[d]}")
-        # the sends complete once the neighbours have received them: wait for that only before the
-        # next message (or collective), not here, where it would cost a round trip every step
+        # the sends complete once the neighbours have received them: wait for that only before a
+        # collective, not here, where it would cost a round trip every step
         self._sends_in_flight.append((sends, bufs, f"{what} along {'xyz'[d]} (sends)"))
         return pending[nhi, TAG_TO_LO + tag], pending[nlo, TAG_TO_HI + tag]
+
+    def _forget_completed_sends(self) -> None:
+        """Release the buffers of earlier sends that have completed, without waiting for the others
+        (waiting here would hold a rank that is ahead until its neighbour has received); only
+        when too many are pending is the oldest waited for."""
+        from mpi4py import MPI
+
+        self._sends_in_flight = [s for s in self._sends_in_flight if not MPI.Request.Testall(s[0])]
+        while len(self._sends_in_flight) > MAX_SENDS_IN_FLIGHT:
+            sends, _, what = self._sends_in_flight.pop(0)
+            self._poll(lambda: MPI.Request.Testall(sends), what)
 
     def wait_sends(self) -> None:
         """Wait for the sends of earlier exchanges (their buffers are released then). The next
@@ -371,10 +452,11 @@ class Decomposition:
 
 @njit(cache=True)
 def _select_pack(x, v, vt, has_vt, ids, types, wlocal, n, d, lo, hi, rc, split, send_lo, send_hi, band_lo_on,
-                 band_hi_on, ghosts, image_lo, image_hi, box, le, delta, U):
+                 band_hi_on, stay_lo, stay_hi, image_lo, image_hi, box, le, delta, U):
     """The messages down and up along axis d, rows [x v (vt) id type emigrant] in the receiver's
     image (emigrants first, then the ghost band); the emigrants that leave (ascending) and those
-    that stay as ghosts (still within rc of the face they crossed)."""
+    that stay as ghosts (still within rc of the face they crossed, where that face has a ghost
+    layer: stay_lo / stay_hi)."""
     code = np.zeros(n, np.int8)        # 1 go down, 2 go up, 3 band down, 4 band up
     ngo_lo = ngo_hi = nb_lo = nb_hi = n_stay = 0
     for i in range(n):
@@ -383,12 +465,12 @@ def _select_pack(x, v, vt, has_vt, ids, types, wlocal, n, d, lo, hi, rc, split, 
             if send_lo and y < lo:
                 code[i] = 1
                 ngo_lo += 1
-                n_stay += ghosts and y >= lo - rc
+                n_stay += stay_lo and y >= lo - rc
                 continue
             if send_hi and y >= hi:
                 code[i] = 2
                 ngo_hi += 1
-                n_stay += ghosts and y < hi + rc
+                n_stay += stay_hi and y < hi + rc
                 continue
         if band_lo_on and y < lo + rc:
             code[i] = 3
@@ -407,11 +489,11 @@ def _select_pack(x, v, vt, has_vt, ids, types, wlocal, n, d, lo, hi, rc, split, 
             if k == 1:
                 rows_lo[a] = i
                 a += 1
-                near = ghosts and x[i, d] >= lo - rc
+                near = stay_lo and x[i, d] >= lo - rc
             else:
                 rows_hi[c] = i
                 c += 1
-                near = ghosts and x[i, d] < hi + rc
+                near = stay_hi and x[i, d] < hi + rc
             if near:
                 stay[r] = i
                 r += 1
@@ -496,6 +578,55 @@ def _assign_by_id(rows, ids_sorted, buf, vals):
             for c in range(vals.shape[1]):
                 vals[rows[k], c] = buf[m, 1 + c]
             k += 1
+
+
+@njit(cache=True)
+def _lower_band(x, n, d, top):
+    """Rows [0, n) with x[:, d] < top."""
+    count = 0
+    for i in range(n):
+        count += x[i, d] < top
+    rows = np.empty(count, np.int64)
+    k = 0
+    for i in range(n):
+        if x[i, d] < top:
+            rows[k] = i
+            k += 1
+    return rows
+
+
+@njit(cache=True)
+def _match_ids(ids, rows, buf):
+    """For every buf[m, 0], the one of `rows` with that id (ids unique among them), through an
+    open-addressing hash table; None if one is missing."""
+    size = 4
+    while size < 2 * rows.shape[0]:
+        size *= 2
+    shift = np.uint64(64 - int(np.log2(size)))
+    table = np.full(size, -1, np.int64)
+    for r in rows:
+        h = np.int64((np.uint64(ids[r]) * np.uint64(0x9E3779B97F4A7C15)) >> shift)
+        while table[h] >= 0:
+            h = (h + 1) & (size - 1)
+        table[h] = r
+    out = np.empty(buf.shape[0], np.int64)
+    for m in range(buf.shape[0]):
+        pid = np.int64(buf[m, 0])
+        h = np.int64((np.uint64(pid) * np.uint64(0x9E3779B97F4A7C15)) >> shift)
+        while table[h] >= 0 and ids[table[h]] != pid:
+            h = (h + 1) & (size - 1)
+        if table[h] < 0:
+            return None
+        out[m] = table[h]
+    return out
+
+
+@njit(cache=True)
+def _add_rows(vals, rows, buf, col):
+    """vals[rows[m]] += buf[m, col:col + k] (k columns of vals)."""
+    for m in range(rows.shape[0]):
+        for c in range(vals.shape[1]):
+            vals[rows[m], c] += buf[m, col + c]
 
 
 @njit(cache=True)

@@ -16,9 +16,11 @@ per-type parameters are just tables in `par`.
 For each particle i of a home cell, the loop first collects the candidates of every stencil
 segment into small buffers, advancing the buffer index by (r2 < rc2) instead of branching
 (only about a sixth of the candidates are inside rc), then runs the force loop over the
-compacted list. Forces go to f[i] and -f to f[j]; forces on ghosts are discarded by the caller.
-The pair virial sum r_ij x F_ij (6 components) and energy are weighted by
-0.5 * (local_i + local_j): a pair shared with a ghost is evaluated on both of its ranks.
+compacted list. Forces go to f[i] and -f to f[j]; forces on ghosts are discarded by the caller
+(or, in Newton mode, returned to their owners). The pair virial sum r_ij x F_ij (6 components)
+and energy are weighted by 0.5 * (w_i + w_j) with the weights the caller passes
+(`ParticleSystem.pair_weights`): 1 for own particles and 0 for ghosts where a pair shared with a
+ghost is evaluated on both of its ranks, 1 for all in Newton mode where it is evaluated once.
 """
 from __future__ import annotations
 
@@ -245,7 +247,8 @@ def make_pair_sweep(pair_fn, begin, end):
 
 
 def pair_loop_args(grid, cell_start, part: str = "all"):
-    """The grid part of a pair loop's arguments: all pairs, or the "interior" or "rest" part of them.
+    """The grid part of a pair loop's arguments: all pairs, or the "interior", "rest", "ghost" or
+    "local" part of them (`CellGrid`).
 
     home_pairs[h] says whether the loop pairs the particles of home cell h among themselves.
     """

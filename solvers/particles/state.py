@@ -39,7 +39,7 @@ class Particles:
 
     def arrays(self):
         """(name, array) of every per-particle array (sorted and migrated together; `permute_rows`
-        lists the same arrays)."""
+        and `move_rows` list the same arrays)."""
         out = [("x", self.x), ("v", self.v), ("id", self.id), ("type", self.type)]
         if self.separate_vt:
             out.append(("vt_store", self.vt_store))
@@ -76,11 +76,9 @@ class Particles:
 
     def drop_ghosts(self) -> None:
         """Forget the ghosts; own particles are rows [0, n_local) again."""
-        if self.n != self.n_local:
-            keep = self.wlocal[: self.n] > 0.5
-            if not keep[: self.n_local].all():
-                self.compact(keep)
-                return
+        if self.n != self.n_local and not own_rows_first(self.wlocal, self.n_local):
+            self.compact(self.wlocal[: self.n] > 0.5)
+            return
         self.n = self.n_local
 
     def compact(self, keep: np.ndarray) -> None:
@@ -106,12 +104,10 @@ class Particles:
         if k == 0:
             return
         self.n_local -= int(np.count_nonzero(self.wlocal[rows] > 0.5))
-        gone = np.zeros(k, np.bool_)
-        gone[rows[rows >= n - k] - (n - k)] = True
-        survivors = np.flatnonzero(~gone) + (n - k)       # rows of the tail that stay
-        holes = rows[rows < n - k]                        # as many as the survivors
-        for _, arr in self.arrays() + [("f", self.f), ("wlocal", self.wlocal)]:
-            arr[holes] = arr[survivors]
+        holes, survivors = fill_plan(rows, n)
+        dummy = self.x[:0]
+        vt = self.vt_store if self.separate_vt else dummy
+        move_rows(holes, survivors, self.x, self.v, vt, self.separate_vt, self.f, self.id, self.type, self.wlocal)
         self.n = n - k
 
     def append(self, x, v, ids, types, local: bool, vt=None) -> None:
@@ -183,6 +179,53 @@ class Particles:
         if self.n == self.n_local:
             return slice(0, self.n)
         return np.flatnonzero(self.wlocal[: self.n] > 0.5)
+
+
+@njit(cache=True)
+def fill_plan(rows, n):
+    """Deleting `rows` (ascending) of [0, n): the holes below n - k and the rows of the tail
+    [n - k, n) that move into them, in order."""
+    k = rows.shape[0]
+    gone = np.zeros(k, np.bool_)
+    n_holes = 0
+    for r in rows:
+        if r >= n - k:
+            gone[r - (n - k)] = True
+        else:
+            n_holes += 1
+    holes = rows[:n_holes]
+    survivors = np.empty(n_holes, np.int64)
+    m = 0
+    for q in range(k):
+        if not gone[q]:
+            survivors[m] = n - k + q
+            m += 1
+    return holes, survivors
+
+
+@njit(cache=True)
+def move_rows(dst, src, x, v, vt, has_vt, f, ids, types, w):
+    """Row dst[m] of every particle array <- row src[m]."""
+    for m in range(dst.shape[0]):
+        a, b = dst[m], src[m]
+        for d in range(3):
+            x[a, d] = x[b, d]
+            v[a, d] = v[b, d]
+            f[a, d] = f[b, d]
+            if has_vt:
+                vt[a, d] = vt[b, d]
+        ids[a] = ids[b]
+        types[a] = types[b]
+        w[a] = w[b]
+
+
+@njit(cache=True)
+def own_rows_first(wlocal, n_local):
+    """Whether rows [0, n_local) are all own particles (then the ghosts are the rows after them)."""
+    for i in range(n_local):
+        if wlocal[i] < 0.5:
+            return False
+    return True
 
 
 @njit(cache=True)

@@ -8,6 +8,10 @@
 
 A step of a solver: `p.drop_ghosts()`, move own particles, `refresh(t)` and pair loops (or
 `refresh_pairs`), kick.
+
+With `newton=True` (pair forces equal and opposite) and ghosts along one split axis only, a pair
+across ranks is computed once and the forces on ghosts go back to their owners
+(`Decomposition.add_ghost_sums`); pair loops then weigh every pair fully (`pair_weights`).
 """
 from __future__ import annotations
 
@@ -23,8 +27,9 @@ from .state import Particles
 
 class ParticleSystem:
     def __init__(self, comm, box, periodic, rc, shear_rate=None, grid=None, separate_vt=False,
-                 timeout: float = 120.0):
-        self.dec = Decomposition(comm, box, periodic, rc, shear_rate=shear_rate, grid=grid, timeout=timeout)
+                 timeout: float = 120.0, newton: bool = False):
+        self.dec = Decomposition(comm, box, periodic, rc, shear_rate=shear_rate, grid=grid, timeout=timeout,
+                                 newton=newton)
         self.box = self.dec.box
         self.rc = float(rc)
         self.grid = self.dec.cell_grid()
@@ -32,12 +37,23 @@ class ParticleSystem:
         self.cell_start = np.zeros(self.grid.n_cells + 1, np.int64)
         self.sorted = False
         self._no_pvir = np.zeros((1, 6))
+        self._ones = np.ones(0)
         self.sort_s = 0.0                  # wall seconds spent sorting, and in the pair passes of refresh_pairs
         self.pair_s = 0.0
 
     @property
     def rank(self) -> int:
         return self.dec.rank
+
+    def pair_weights(self):
+        """The per-row weights pair loops give the virial and energy of a pair, 0.5 (w_i + w_j):
+        1 for own rows and 0 for ghosts (a pair with a ghost is computed on both ranks), or 1 for
+        all rows in Newton mode (computed once)."""
+        if not self.dec.newton:
+            return self.p.wlocal
+        if len(self._ones) < self.p.capacity:
+            self._ones = np.ones(self.p.capacity)
+        return self._ones
 
     def set_particles(self, x, v, ids, types) -> None:
         """Own the particles of the global arrays that lie in this brick (positions inside the box)."""
@@ -75,34 +91,57 @@ class ParticleSystem:
         self.sort_s += time.perf_counter() - t_start
 
     def pair(self, loop, data, par, acc=None, zero=True, pvir=None):
-        """Run a pair loop over the current cells; forces land in p.f (ghost rows discarded).
+        """Run a pair loop over the current cells; forces land in p.f (ghost rows discarded, or
+        in Newton mode added to their owners).
 
         pvir: [>= n, 6] per-particle virial shares for loops compiled with per_particle=True.
+        zero=False adds to p.f; in Newton mode that is not allowed (the ghost rows' sums are
+        returned to their owners after every loop).
         """
         p = self.p
         if zero:
             p.f[: p.n] = 0.0
+        elif self.dec.newton:
+            raise ValueError("pair(zero=False): not in Newton mode")
         if acc is None:
             acc = np.zeros(pairs.N_ACC)
-        loop(*pairs.pair_loop_args(self.grid, self.cell_start), p.x, p.wlocal, self.rc * self.rc,
+        loop(*pairs.pair_loop_args(self.grid, self.cell_start), p.x, self.pair_weights(), self.rc * self.rc,
              data, par, p.f, acc, self._no_pvir if pvir is None else pvir)
+        self.dec.add_ghost_sums(p, [p.f] if pvir is None else [p.f, pvir])
         return acc
 
-    def refresh_pairs(self, t: float, pair_pass) -> None:
-        """`refresh(t)` and the pair forces (p.f zeroed here), with the ghost messages in flight
-        while the pairs among interior cells run.
+    def pairs_now(self, pair_pass, ghost_sums=tuple) -> None:
+        """The pair forces over all current cells (p.f zeroed here): pair_pass as for
+        `refresh_pairs`. In Newton mode first the pairs with a ghost, then the others while the
+        ghost rows of p.f and of the arrays ghost_sums() returns travel to their owners."""
+        p = self.p
+        p.f[: p.n] = 0.0
+        if not self.dec.newton:
+            self._timed(pair_pass, pairs.pair_loop_args(self.grid, self.cell_start))
+            return
+        self._timed(pair_pass, pairs.pair_loop_args(self.grid, self.cell_start, "ghost"))
+        sums = self.dec.start_ghost_sums(p, [p.f, *ghost_sums()])
+        self._timed(pair_pass, pairs.pair_loop_args(self.grid, self.cell_start, "local"))
+        self.dec.finish_ghost_sums(p, sums)
+
+    def refresh_pairs(self, t: float, pair_pass, ghost_sums=tuple) -> None:
+        """`refresh(t)` and the pair forces (p.f zeroed here), with messages in flight while pairs
+        that do not need them run.
 
         pair_pass(grid_args) runs the solver's pair loop over `grid_args` (as `pair_loop_args`
         gives them), reading the particle arrays from p when called (appending ghosts may
-        reallocate them): once over the interior cells, then over the rest once the ghosts and
-        immigrants are in (or once over all cells where nothing travels). Own particles are rows
+        reallocate them). With ghosts on both sides, once over the interior cells while the
+        ghosts travel, then over the rest once they and the immigrants are in. In Newton mode
+        (`pairs_now`) the ghosts are in first, and the sums on them (p.f and the arrays
+        ghost_sums() returns, such as per-particle virials) travel back while the pairs without
+        ghosts run: measured on 2 ranks, one sort of everything beats the overlap with a second
+        sort of the boundary rows there. Without ghosts, one pass. Own particles are rows
         [0, n_local) after it, as after `refresh`.
         """
         p = self.p
-        if not self.grid.split:            # no ghosts: nothing travels
+        if self.dec.newton or not self.grid.split:
             self.refresh(t)
-            p.f[: p.n] = 0.0
-            self._timed(pair_pass, pairs.pair_loop_args(self.grid, self.cell_start))
+            self.pairs_now(pair_pass, ghost_sums)
             return
         p.drop_ghosts()
         pending = self.dec.start_exchange(p, t)

@@ -32,7 +32,13 @@ def trajectory(params_kw, comm=None, seed=11):
                 states[step] = got
         if step < max(CHECK_STEPS):
             sim.step()
-    drift = float(np.abs(sim.thermo()["momentum_vec"] - p0).max())
+    thermo = sim.thermo()              # the last forces were a measuring step's: virial, energy, pvir
+    drift = float(np.abs(thermo["momentum_vec"] - p0).max())
+    rows = sim.system.local_rows()
+    ids, pvir = sim.dec.gather_rows(sim.system.p.id[rows], sim.pvir[rows])
+    if ids is not None:
+        states["pvir"] = pvir[np.argsort(ids)]
+        states["thermo"] = np.array([thermo["pressure"], thermo["energy"]])
     return states, drift, sim
 
 
@@ -42,19 +48,23 @@ def run_worker(tmp_path, params_kw, ranks=2, timeout=240):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     data = np.load(out)
-    return {s: {k: data[f"{k}{s}"] for k in ("id", "x", "v")} for s in CHECK_STEPS}, float(data["drift"]), \
-        json.loads(str(data["grid"]))
+    states = {s: {k: data[f"{k}{s}"] for k in ("id", "x", "v")} for s in CHECK_STEPS}
+    states.update(pvir=data["pvir"], thermo=data["thermo"], newton=bool(data["newton"]))
+    return states, float(data["drift"]), json.loads(str(data["grid"]))
 
 
-@pytest.mark.parametrize("params_kw, split", [
-    (dict(box=(8.0, 5.0, 5.0), grid=[2, 1, 1]), "x"),
-    (dict(box=(5.0, 5.0, 8.0)), "z"),
-    (dict(box=(5.0, 8.0, 5.0), grid=[1, 2, 1], shear_rate=0.4), "y, Lees-Edwards"),
-    (dict(box=(5.0, 8.0, 5.0), grid=[1, 2, 1], walls=True, wall_velocity=(-0.5, 0.5)), "y, walls"),
+@pytest.mark.parametrize("params_kw, split, newton", [
+    (dict(box=(8.0, 5.0, 5.0), grid=[2, 1, 1]), "x", True),
+    (dict(box=(5.0, 5.0, 8.0)), "z", True),
+    (dict(box=(5.0, 8.0, 5.0), grid=[1, 2, 1], shear_rate=0.4), "y, Lees-Edwards", False),
+    (dict(box=(5.0, 8.0, 5.0), grid=[1, 2, 1], walls=True, wall_velocity=(-0.5, 0.5)), "y, walls", True),
 ])
-def test_two_ranks_follow_the_one_rank_trajectory(tmp_path, params_kw, split):
+def test_two_ranks_follow_the_one_rank_trajectory(tmp_path, params_kw, split, newton):
+    """Positions and velocities to round-off; and the pressure, pair energy and per-particle
+    virials of the last step, which in Newton mode count each cross-rank pair once, fully."""
     mpi, drift, grid = run_worker(tmp_path, params_kw)
     assert sorted(grid, reverse=True)[0] == 2
+    assert mpi["newton"] == newton
     ref, ref_drift, _ = trajectory(params_kw)
     box = np.asarray(params_kw["box"])
     for step in CHECK_STEPS:
@@ -66,6 +76,8 @@ def test_two_ranks_follow_the_one_rank_trajectory(tmp_path, params_kw, split):
         # round-off only (summation order); chaos amplifies it by a few decades over 100 steps
         limit = {0: 0.0, 1: 1e-12, 10: 1e-10}.get(step, 1e-6)
         assert err_x <= limit and err_v <= limit, (split, step, err_x, err_v)
+    assert np.allclose(mpi["thermo"], ref["thermo"], rtol=1e-6, atol=0), (mpi["thermo"], ref["thermo"])
+    assert np.abs(mpi["pvir"] - ref["pvir"]).max() <= 1e-6 * np.abs(ref["pvir"]).max()
     if "walls" not in params_kw and "shear_rate" not in params_kw:
         assert drift < 1e-11 and ref_drift < 1e-11
 
@@ -137,8 +149,10 @@ if __name__ == "__main__":
         out, kw = Path(sys.argv[1]), json.loads(sys.argv[2])
         states, drift, sim = trajectory(kw, comm=world)
         if world.rank == 0:
+            pvir, thermo = states.pop("pvir"), states.pop("thermo")
             arrays = {f"{k}{s}": v for s, st in states.items() for k, v in st.items()}
-            np.savez(out, drift=drift, grid=json.dumps([int(g) for g in sim.dec.dims]), **arrays)
+            np.savez(out, drift=drift, grid=json.dumps([int(g) for g in sim.dec.dims]), pvir=pvir, thermo=thermo,
+                     newton=sim.dec.newton, **arrays)
     except BaseException:
         import traceback
 
