@@ -311,7 +311,9 @@ class Decomposition:
         _, from_lo = self._collect(posted, "ghost forces")
         if len(from_lo) == 0:
             return
-        rows = _match_ids(p.id, _lower_band(p.x, p.n_local, a, self.lo[a] + self.rc), from_lo)
+        # (a little wider than rc: an immigrant kept as a ghost below was tested in the image there)
+        top = self.lo[a] + self.rc + 1e-9 * self.box[a]
+        rows = _match_ids(p.id, _lower_band(p.x, p.n_local, a, top), from_lo)
         if rows is None:
             raise DecompositionError("ghost sums: a ghost's owner does not have it within rc of its lower"
                                      f" face along {'xyz'[a]}")
