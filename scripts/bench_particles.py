@@ -16,12 +16,13 @@ repetition (so all see the same machine): the 2-rank run of N; rank 0 alone with
 the 2-rank efficiency T1 / (2 T2)); and two independent one-rank runs of N/2 at the same time, what
 two processes get from the cores at that moment (on a shared machine, whose two cores may be
 hyperthreads of one or busy with other jobs, less than twice one): the 2-rank step over theirs is
-the efficiency of the decomposition itself (ghosts, messages, imbalance). The share of the step spent on the
-counter-based random numbers is the time the pair loop loses against the same loop with the
-random number replaced by a constant. For 2 ranks it also reports the share of the step spent in
-the particle exchange (and waiting), and the CPU-time efficiency: one rank's CPU seconds per step
-over twice the busier rank's, polling excluded. LAMMPS (the `lammps` package from PyPI) runs when it is
-importable; otherwise its rows are skipped. Prints a table and writes JSON.
+the efficiency of the decomposition itself (ghosts, messages, imbalance). The share of the step
+spent on the counter-based random numbers is the time the pair loop loses against the same loop
+with the random number replaced by a constant. For 2 ranks it also reports the share of the step
+spent in the particle exchange (the ghost forces sent back included) and waiting, and the CPU-time
+efficiency: one rank's CPU seconds per step over twice the busier rank's, polling excluded. LAMMPS
+(the `lammps` package from PyPI) runs when it is importable; otherwise its rows are skipped. Prints
+a table and writes JSON.
 """
 from __future__ import annotations
 

@@ -4,7 +4,8 @@
     mpiexec -n 2 python scripts/profile_dpd_step.py --n 24000
 
 Prints, per rank, the wall time per step, the CPU time per step without polling, and its parts:
-sorting, pair loops, the particle exchange and, of that, waiting for neighbours (ms per step).
+sorting, pair loops, the particle exchange (with the ghost forces sent back in Newton mode) and, of
+that, waiting for neighbours (ms per step).
 """
 from __future__ import annotations
 

@@ -99,7 +99,7 @@ class Decomposition:
         self.shear_rate = shear_rate
         self.le = shear_rate is not None
         self.timeout = float(timeout)
-        self.exchange_s = 0.0          # wall seconds spent in exchange() (packing, messages, waits)
+        self.exchange_s = 0.0          # wall seconds spent in exchange() and the ghost sums (packing, messages, waits)
         self.wait_s = 0.0              # of which waiting for neighbours
         self.wait_cpu_s = 0.0          # CPU seconds burnt while waiting (polling)
         self._sends_in_flight = []     # (requests, buffers, what) of sends not known complete yet
@@ -295,18 +295,27 @@ class Decomposition:
         a = self.newton_axis
         if a is None:
             return None
+        t_start = time.perf_counter()
         n0, n = p.n_local, p.n
         cols = [arr[:n].reshape(n, -1) for arr in arrays]
         if not all(np.may_share_memory(c, arr) for c, arr in zip(cols, arrays)):
             raise ValueError("add_ghost_sums: arrays must be contiguous arrays with the rows of p")
         up = np.concatenate([p.id[n0:n, None].astype(np.float64)] + [c[n0:] for c in cols], axis=1)
-        return self._post(a, up[:0], up, TAG_SUMS), cols
+        posted = self._post(a, up[:0], up, TAG_SUMS)
+        self.exchange_s += time.perf_counter() - t_start
+        return posted, cols
 
     def finish_ghost_sums(self, p, started) -> None:
         """Add the sums that came from below to their rows."""
         if started is None:
             return
-        posted, cols = started
+        t_start = time.perf_counter()
+        try:
+            self._add_sums_from_below(p, *started)
+        finally:
+            self.exchange_s += time.perf_counter() - t_start
+
+    def _add_sums_from_below(self, p, posted, cols) -> None:
         a = self.newton_axis
         _, from_lo = self._collect(posted, "ghost forces")
         if len(from_lo) == 0:
