@@ -147,6 +147,7 @@ class Measurements:
         sim, P = self.sim, self.P
         sums = sim.dec.allreduce(self.profiles.sums)
         blocks = sim.dec.allreduce(self.block_sums)
+        wall_counts = None if sim.walls is None else sim.dec.allreduce(sim.walls.counts)   # every rank reduces
         if not rank0:
             return {}
         metrics = {}
@@ -173,7 +174,7 @@ class Measurements:
             metrics["density_flatness"] = float(np.max(np.abs(rho / np.mean(rho) - 1.0)))
             # slabs within rc of the walls, sampled every step of the measurement phase
             walls = sim.walls
-            walls.counts[:] = sim.dec.allreduce(walls.counts)
+            walls.counts[:] = wall_counts
             metrics["wall_slab_flatness"] = walls.adapt(walls.counts, update=False)
             metrics["wall_force_iterations"] = float(sim.walls.iterations)
             metrics["kT"] = float(np.nanmean(prof["temperature"]))

@@ -131,6 +131,19 @@ def test_dpd_program_on_two_ranks_through_the_launcher(tmp_path):
     assert (tmp_path / "dpd" / "particles.h5").is_file()
 
 
+def test_couette_walls_on_two_ranks_through_the_launcher(tmp_path):
+    """Two ranks split along the wall axis (Newton mode on a non-periodic axis): the run ends on
+    every rank and reports the wall metrics (the final wall counts are reduced by every rank)."""
+    from couplet.interface.launch import run_case
+
+    summary = run_case("dpd-couette-walls", out=tmp_path, quiet=True,
+                       overrides=["run.t_end=8", "run.t_equil=4", "domains.dpd.ranks=2"])
+    assert summary["status"] == "ok", summary["error"]
+    m = summary["metrics"]
+    assert 0.0 < m["density_flatness"] < 0.2 and 0.0 < m["wall_slab_flatness"] < 1.0
+    assert 0.0 < m["couette_deviation"] < 0.2
+
+
 def test_box_too_small_for_two_ranks_fails_cleanly(tmp_path):
     from couplet.interface.launch import run_case
 
