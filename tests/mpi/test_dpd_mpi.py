@@ -30,15 +30,16 @@ def trajectory(params_kw, comm=None, seed=11):
             got = sim.system.gather("x", "v")
             if got is not None:
                 states[step] = got
+        if step == 10:                 # a measuring step's forces (sample_every = 10): virial, energy, pvir
+            thermo = sim.thermo()
+            rows = sim.system.local_rows()
+            ids, pvir = sim.dec.gather_rows(sim.system.p.id[rows], sim.pvir[rows])
+            if ids is not None:
+                states["pvir"] = pvir[np.argsort(ids)]
+                states["thermo"] = np.array([thermo["pressure"], thermo["energy"]])
         if step < max(CHECK_STEPS):
             sim.step()
-    thermo = sim.thermo()              # the last forces were a measuring step's: virial, energy, pvir
-    drift = float(np.abs(thermo["momentum_vec"] - p0).max())
-    rows = sim.system.local_rows()
-    ids, pvir = sim.dec.gather_rows(sim.system.p.id[rows], sim.pvir[rows])
-    if ids is not None:
-        states["pvir"] = pvir[np.argsort(ids)]
-        states["thermo"] = np.array([thermo["pressure"], thermo["energy"]])
+    drift = float(np.abs(sim.thermo()["momentum_vec"] - p0).max())
     return states, drift, sim
 
 
@@ -61,7 +62,7 @@ def run_worker(tmp_path, params_kw, ranks=2, timeout=240):
 ])
 def test_two_ranks_follow_the_one_rank_trajectory(tmp_path, params_kw, split, newton):
     """Positions and velocities to round-off; and the pressure, pair energy and per-particle
-    virials of the last step, which in Newton mode count each cross-rank pair once, fully."""
+    virials of step 10, which in Newton mode count each cross-rank pair once, fully."""
     mpi, drift, grid = run_worker(tmp_path, params_kw)
     assert sorted(grid, reverse=True)[0] == 2
     assert mpi["newton"] == newton
@@ -76,8 +77,8 @@ def test_two_ranks_follow_the_one_rank_trajectory(tmp_path, params_kw, split, ne
         # round-off only (summation order); chaos amplifies it by a few decades over 100 steps
         limit = {0: 0.0, 1: 1e-12, 10: 1e-10}.get(step, 1e-6)
         assert err_x <= limit and err_v <= limit, (split, step, err_x, err_v)
-    assert np.allclose(mpi["thermo"], ref["thermo"], rtol=1e-6, atol=0), (mpi["thermo"], ref["thermo"])
-    assert np.abs(mpi["pvir"] - ref["pvir"]).max() <= 1e-6 * np.abs(ref["pvir"]).max()
+    assert np.allclose(mpi["thermo"], ref["thermo"], rtol=1e-9, atol=0), (mpi["thermo"], ref["thermo"])
+    assert np.abs(mpi["pvir"] - ref["pvir"]).max() <= 1e-9 * np.abs(ref["pvir"]).max()
     if "walls" not in params_kw and "shear_rate" not in params_kw:
         assert drift < 1e-11 and ref_drift < 1e-11
 
