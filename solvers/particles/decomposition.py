@@ -42,7 +42,7 @@ from .cells import CellGrid
 TAG_TO_LO, TAG_TO_HI = 301, 302
 TAG_VALUES = 2                 # added to the two tags above for messages of ghost values
 TAG_SUMS = 4                   # and for the sums on ghosts returned to their owners
-MAX_SENDS_IN_FLIGHT = 8  # more unfinished sends than this and the oldest is waited for
+MAX_SENDS_IN_FLIGHT = 8  # this many sends kept before the completed ones are released (testing costs)
 SPIN_S = 3e-4          # poll this long before napping (a neighbour in step answers within microseconds)
 NAP_S = 1e-5           # then sleep this long between polls (the kernel rounds it up to some 50 us)
 
@@ -372,11 +372,13 @@ class Decomposition:
         return pending[nhi, TAG_TO_LO + tag], pending[nlo, TAG_TO_HI + tag]
 
     def _forget_completed_sends(self) -> None:
-        """Release the buffers of earlier sends that have completed, without waiting for the others
-        (waiting here would hold a rank that is ahead until its neighbour has received); only
-        when too many are pending is the oldest waited for."""
+        """Once MAX_SENDS_IN_FLIGHT sends are kept, release the buffers of those that have completed,
+        without waiting for the others (waiting here would hold a rank that is ahead until its
+        neighbour has received); only if too many are still pending is the oldest waited for."""
         from mpi4py import MPI
 
+        if len(self._sends_in_flight) < MAX_SENDS_IN_FLIGHT:
+            return
         self._sends_in_flight = [s for s in self._sends_in_flight if not MPI.Request.Testall(s[0])]
         while len(self._sends_in_flight) > MAX_SENDS_IN_FLIGHT:
             sends, _, what = self._sends_in_flight.pop(0)
