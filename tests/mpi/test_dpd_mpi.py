@@ -1,4 +1,4 @@
-"""DPD on 2 real MPI ranks: the same trajectory as 1 rank, momentum, the program under the launcher.
+"""DPD on 2 and 3 real MPI ranks: the same trajectory as 1 rank, momentum, the program under the launcher.
 
 The module is also the MPI worker: `mpiexec -n 2 python test_dpd_mpi.py OUT.npz JSON-PARAMS` runs
 DPDSimulation on COMM_WORLD and writes the gathered states; a failing rank aborts the job.
@@ -54,17 +54,19 @@ def run_worker(tmp_path, params_kw, ranks=2, timeout=240):
     return states, float(data["drift"]), json.loads(str(data["grid"]))
 
 
-@pytest.mark.parametrize("params_kw, split, newton", [
-    (dict(box=(8.0, 5.0, 5.0), grid=[2, 1, 1]), "x", True),
-    (dict(box=(5.0, 5.0, 8.0)), "z", True),
-    (dict(box=(5.0, 8.0, 5.0), grid=[1, 2, 1], shear_rate=0.4), "y, Lees-Edwards", False),
-    (dict(box=(5.0, 8.0, 5.0), grid=[1, 2, 1], walls=True, wall_velocity=(-0.5, 0.5)), "y, walls", True),
+@pytest.mark.parametrize("params_kw, split, newton, ranks", [
+    (dict(box=(8.0, 5.0, 5.0), grid=[2, 1, 1]), "x", True, 2),
+    (dict(box=(5.0, 5.0, 8.0)), "z", True, 2),
+    (dict(box=(5.0, 8.0, 5.0), grid=[1, 2, 1], shear_rate=0.4), "y, Lees-Edwards", False, 2),
+    (dict(box=(5.0, 8.0, 5.0), grid=[1, 2, 1], walls=True, wall_velocity=(-0.5, 0.5)), "y, walls", True, 2),
+    (dict(box=(6.0, 10.0, 5.0), grid=[1, 3, 1], walls=True), "y, walls, 3 ranks", True, 3),
 ])
-def test_two_ranks_follow_the_one_rank_trajectory(tmp_path, params_kw, split, newton):
+def test_several_ranks_follow_the_one_rank_trajectory(tmp_path, params_kw, split, newton, ranks):
     """Positions and velocities to round-off; and the pressure, pair energy and per-particle
-    virials of step 10, which in Newton mode count each cross-rank pair once, fully."""
-    mpi, drift, grid = run_worker(tmp_path, params_kw)
-    assert sorted(grid, reverse=True)[0] == 2
+    virials of step 10, which in Newton mode count each cross-rank pair once, fully (3 ranks on a
+    wall axis: a middle brick has neighbours on both sides, the end ones on one)."""
+    mpi, drift, grid = run_worker(tmp_path, params_kw, ranks=ranks)
+    assert sorted(grid, reverse=True)[0] == ranks
     assert mpi["newton"] == newton
     ref, ref_drift, _ = trajectory(params_kw)
     box = np.asarray(params_kw["box"])
