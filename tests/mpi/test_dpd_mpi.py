@@ -1,4 +1,4 @@
-"""DPD on 2 and 3 real MPI ranks: the same trajectory as 1 rank, momentum, the program under the launcher.
+"""DPD on 2 to 4 real MPI ranks: the same trajectory as 1 rank, momentum, the program under the launcher.
 
 The module is also the MPI worker: `mpiexec -n 2 python test_dpd_mpi.py OUT.npz JSON-PARAMS` runs
 DPDSimulation on COMM_WORLD and writes the gathered states; a failing rank aborts the job.
