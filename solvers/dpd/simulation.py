@@ -60,7 +60,7 @@ class DPDSimulation:
             raise ConfigError("domains.dpd.params.integrator: 'shardlow' sweeps the pairs in sequence and runs on"
                               f" one rank without Lees-Edwards images (got {size} ranks, shear_rate"
                               f" {P.shear_rate}); use integrator = 'vv' or ranks = 1")
-        try:
+        try:       # Newton mode: DPD pair forces are equal and opposite (each cross-rank pair once)
             self.system = ParticleSystem(comm, P.box, P.periodic, P.rc, shear_rate=P.shear_rate, grid=P.grid,
                                          separate_vt=self.vv and P.lambda_ != 0.5, timeout=timeout, newton=True)
         except DecompositionError as exc:

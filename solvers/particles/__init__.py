@@ -4,8 +4,8 @@
 - `pairs`: `make_pair_loop(pair_fn)`, the generic half-stencil pair loop around any inlined pair force
   (per-type parameters are tables the pair function reads), with a numpy brute-force reference.
 - `rng`: counter-based pair random numbers keyed by (seed, step, min id, max id).
-- `decomposition`: the brick of each rank, migration, ghost layers, periodic and Lees-Edwards images
-  (the engine's only MPI module).
+- `decomposition`: the brick of each rank, migration, ghost layers, periodic and Lees-Edwards images,
+  Newton mode (one-sided ghosts, ghost forces returned to their owners); the engine's only MPI module.
 - `state`, `system`: particle arrays and the per-step refresh (migrate, ghosts, sort).
 - `integrate`: velocity-Verlet kicks and drifts; `walls`: frozen layers, reflection, adaptive wall force.
 - `analysis`: block averages, g(r), binned profiles (HDF5/XDMF output and checkpoints: `couplet.solvers.common.output`).
