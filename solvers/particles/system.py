@@ -102,7 +102,7 @@ class ParticleSystem:
         if zero:
             p.f[: p.n] = 0.0
         elif self.dec.newton:
-            raise ValueError("pair(zero=False): not in Newton mode")
+            raise ValueError("pair(zero=False): not in Newton mode, where the ghost rows are returned after every loop")
         if acc is None:
             acc = np.zeros(pairs.N_ACC)
         loop(*pairs.pair_loop_args(self.grid, self.cell_start), p.x, self.pair_weights(), self.rc * self.rc,
