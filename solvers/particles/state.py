@@ -205,7 +205,8 @@ def fill_plan(rows, n):
 
 @njit(cache=True)
 def move_rows(dst, src, x, v, vt, has_vt, f, ids, types, w):
-    """Row dst[m] of every particle array <- row src[m]."""
+    """Row dst[m] of every particle array <- row src[m], in place (`permute_rows` with listed
+    destination rows: one kernel for both made the every-step permute 10-20 % slower, measured)."""
     for m in range(dst.shape[0]):
         a, b = dst[m], src[m]
         for d in range(3):

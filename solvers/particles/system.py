@@ -35,10 +35,9 @@ class ParticleSystem:
         self.grid = self.dec.cell_grid()
         self.p = Particles(1024, separate_vt=separate_vt)
         self.cell_start = np.zeros(self.grid.n_cells + 1, np.int64)
-        self.sorted = False
         self._no_pvir = np.zeros((1, 6))
         self._ones = np.ones(0)
-        self.sort_s = 0.0                  # wall seconds spent sorting, and in the pair passes of refresh_pairs
+        self.sort_s = 0.0                  # wall seconds spent sorting, and in the pair passes
         self.pair_s = 0.0
 
     @property
@@ -60,7 +59,6 @@ class ParticleSystem:
         x = np.asarray(x, float)
         mine = self.dec.owns(x)
         self.p.set_local(x[mine], np.asarray(v, float)[mine], np.asarray(ids)[mine], np.asarray(types)[mine])
-        self.sorted = False
 
     def refresh(self, t: float) -> None:
         """Fold and migrate own particles, receive ghosts, sort everything by cell."""
@@ -87,7 +85,6 @@ class ParticleSystem:
             order, start = sort_by_cell(keys - c0, p.x[first_row:n, 2], self.grid.n_cells - c0)
             p.permute_tail(order, first_row)
             self.cell_start[c0:] = start + first_row
-        self.sorted = True
         self.sort_s += time.perf_counter() - t_start
 
     def pair(self, loop, data, par, acc=None, zero=True, pvir=None):
@@ -99,15 +96,19 @@ class ParticleSystem:
         returned to their owners after every loop).
         """
         p = self.p
-        if zero:
-            p.f[: p.n] = 0.0
-        elif self.dec.newton:
-            raise ValueError("pair(zero=False): not in Newton mode, where the ghost rows are returned after every loop")
         if acc is None:
             acc = np.zeros(pairs.N_ACC)
-        loop(*pairs.pair_loop_args(self.grid, self.cell_start), p.x, self.pair_weights(), self.rc * self.rc,
-             data, par, p.f, acc, self._no_pvir if pvir is None else pvir)
-        self.dec.add_ghost_sums(p, [p.f] if pvir is None else [p.f, pvir])
+
+        def pair_pass(grid_args):
+            loop(*grid_args, p.x, self.pair_weights(), self.rc * self.rc, data, par, p.f, acc,
+                 self._no_pvir if pvir is None else pvir)
+
+        if zero:
+            self.pairs_now(pair_pass, tuple if pvir is None else (lambda: [pvir]))
+        elif self.dec.newton:
+            raise ValueError("pair(zero=False): not in Newton mode, where the ghost rows are returned after every loop")
+        else:
+            self._timed(pair_pass, pairs.pair_loop_args(self.grid, self.cell_start))
         return acc
 
     def pairs_now(self, pair_pass, ghost_sums=tuple) -> None:
