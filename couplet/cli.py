@@ -19,6 +19,8 @@ def _parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="validate a case without running it")
     check.add_argument("case", nargs="?", default=None)
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    check.add_argument("--resolve", default=None, metavar="FILE",
+                       help="also write the resolved case (what the programs read, e.g. RUN/case.json) to FILE")
     sweep = sub.add_parser("sweep", help="run a case for several values of one key; cost against error")
     sweep.add_argument("case")
     sweep.add_argument("--vary", required=True, metavar="KEY=v1,v2,...")
@@ -32,21 +34,28 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "check":
-            from couplet.interface.case import load_case
-            from couplet.interface.launch import build_command
+            from pathlib import Path
+
+            from couplet.run.case import load_case
+            from couplet.run.launch import build_command, write_resolved
 
             case = load_case(args.case, args.overrides)
             print(f"{case.file}: ok ({len(case.domains)} domains, {len(case.interfaces)} interfaces)")
-            print(" ".join(build_command(case, "RUN/case.json", "RUN")))
+            if args.resolve:
+                config = write_resolved(case, Path(args.resolve))
+                print(f"wrote {config}")
+                print(" ".join(build_command(case, config, config.parent)))
+            else:
+                print(" ".join(build_command(case, "RUN/case.json", "RUN")))
             return 0
         if args.command == "run":
-            from couplet.interface.launch import run_case
+            from couplet.run.launch import run_case
 
             summary = run_case(args.case, args.out, args.overrides)
             _report(summary)
             return {"ok": 0, "interrupted": 130}.get(summary["status"], 1)
         if args.command == "sweep":
-            from couplet.interface.sweep import sweep, table
+            from couplet.run.sweep import sweep, table
 
             result = sweep(args.case, args.vary, args.out, args.overrides, args.metric)
             print(table(result))

@@ -3,6 +3,7 @@
 CouplingError is the root; everything the library raises on purpose derives
 from it (or from ValueError for bad arguments, so callers can catch either).
 """
+import difflib
 
 
 class CouplingError(RuntimeError):
@@ -27,3 +28,9 @@ class CouplingTimeout(CouplingError, TimeoutError):
 
 class PeerFinished(CouplingError):
     """A peer closed its interface and will never commit the time asked for."""
+
+
+def did_you_mean(name: str, choices) -> str:
+    """' (did you mean 'x'?)' for the choice closest to a misspelled name, else ''."""
+    close = difflib.get_close_matches(name, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""

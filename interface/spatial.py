@@ -357,7 +357,7 @@ def from_config(spec: dict, where: str = "spatial") -> SpatialSampler:
 def _build(registry: dict, spec: dict, where: str):
     import inspect
 
-    from .config import did_you_mean
+    from .errors import did_you_mean
 
     if not isinstance(spec, dict) or "kind" not in spec:
         raise ConfigError(f"{where}: expected a table with a 'kind' key, one of {sorted(registry)}; found {spec!r}")

@@ -113,7 +113,7 @@ def main() -> None:
     if args.role:
         program(args.role, sizes, args.steps, Path(args.work))
         return
-    from couplet.interface.launch import mpiexec
+    from couplet.run.launch import mpiexec
 
     work = Path(args.out).with_suffix(".parts")
     me = [sys.executable, __file__, "--sizes", args.sizes, "--steps", str(args.steps), "--work", str(work)]

@@ -111,7 +111,7 @@ def profiled_program(argv) -> None:
 
     from couplet.solvers.common.driver import main as driver_main
     from couplet.solvers.particles import system as engine
-    from couplet.solvers.sph import hybrid, interp, solver, system
+    from couplet.solvers.sph import config, hybrid, interp, solver, system
 
     modules = {"system": system, "engine": engine, "hybrid": hybrid, "interp": interp}
     spent, calls = defaultdict(float), defaultdict(int)
@@ -140,18 +140,18 @@ def profiled_program(argv) -> None:
         Path(out, domain).mkdir(parents=True, exist_ok=True)
         Path(out, domain, "profile.json").write_text(json.dumps({"steps": steps, "ms_per_step": parts}, indent=1))
     atexit.register(write)
-    driver_main(solver.run, argv)
+    driver_main(solver.run, config.Params, argv)
 
 
 def coupling_profile(case_name: str, overrides: list[str]) -> dict:
     """ms per step of each program's parts in a real MPMD run of the case (as `couplet run`)."""
-    from couplet.interface.case import load_case
-    from couplet.interface.launch import mpiexec
+    from couplet.run.case import load_case
+    from couplet.run.launch import mpiexec, write_resolved
 
     case = load_case(case_name, overrides)
     with tempfile.TemporaryDirectory() as tmp:
         config = Path(tmp) / "case.json"
-        config.write_text(json.dumps({"case": case.name, "case_dir": str(case.dir.resolve()), **case.raw}))
+        write_resolved(case, config)
         cmd = [mpiexec()]
         for i, (name, dom) in enumerate(case.domains.items()):
             cmd += ([":"] if i else []) + ["-n", str(dom.ranks), sys.executable, __file__, "--program", str(config),

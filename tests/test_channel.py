@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from couplet.interface.case import from_dict, load_case
+from couplet.run.case import from_dict, load_case
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.analytic import startup_channel
 from couplet.solvers.fdm.channel import Channel1D
-from couplet.solvers.common.twin import run_inprocess
+from couplet.run.twin import run_inprocess
 
 
 def test_series_matches_the_reference_value():

@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from couplet.interface.case import REPO_CASES, load_case
+from couplet.run.case import REPO_CASES, load_case
 from couplet.interface.errors import ConfigError
 
 

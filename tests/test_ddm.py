@@ -3,7 +3,7 @@ import pytest
 
 from couplet.interface.errors import ConfigError
 from couplet.solvers.fem.coupling import NotConverging
-from couplet.solvers.common.twin import run_inprocess
+from couplet.run.twin import run_inprocess
 
 
 def both(**kw):
@@ -71,7 +71,7 @@ def test_robin_robin_with_zero_gammas_stops_with_a_message(tmp_path):
 @pytest.mark.mpi
 @pytest.mark.parametrize("case", ["schwarz-poisson-2d", "robin-robin-poisson"])
 def test_ddm_cases_through_the_launcher(tmp_path, case):
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     summary = run_case(case, out=tmp_path, quiet=True)
     assert summary["status"] == "ok", summary.get("error")
@@ -81,7 +81,7 @@ def test_ddm_cases_through_the_launcher(tmp_path, case):
 
 @pytest.mark.mpi
 def test_diverging_case_through_the_launcher_names_case_and_iterations(tmp_path):
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     summary = run_case("robin-robin-poisson", out=tmp_path, quiet=True,
                        overrides=both(gamma1=0.0, gamma2=0.0))

@@ -3,7 +3,7 @@ import pytest
 
 from couplet.interface.errors import ConfigError
 from couplet.solvers.fem.coupling import NotConverging
-from couplet.solvers.common.twin import run_inprocess
+from couplet.run.twin import run_inprocess
 
 pytest.importorskip("couplet.interface.algorithms")
 
@@ -61,7 +61,7 @@ def test_mismatched_participants_are_config_errors(tmp_path):
 
 @pytest.mark.mpi
 def test_partitioned_heat_through_the_launcher(tmp_path):
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     summary = run_case("partitioned-heat", out=tmp_path, quiet=True)
     assert summary["status"] == "ok", summary.get("error")

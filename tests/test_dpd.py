@@ -5,7 +5,8 @@ import h5py
 import numpy as np
 import pytest
 
-from couplet.interface.case import RunConfig, load_case
+from couplet.run.case import load_case
+from couplet.solvers.common.resolved import RunConfig
 from couplet.interface.errors import ConfigError
 from couplet.solvers.dpd.config import Params
 from couplet.solvers.dpd.simulation import DPDSimulation

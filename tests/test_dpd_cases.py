@@ -3,7 +3,7 @@ import h5py
 import numpy as np
 import pytest
 
-from couplet.interface.case import load_case
+from couplet.run.case import load_case
 from couplet.solvers.dpd.solver import run_dpd
 
 

@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 
 from couplet.interface import Hub, create_unifaces
-from couplet.interface.case import from_dict
-from couplet.solvers.common.driver import Context
+from couplet.run.case import from_dict
 from couplet.solvers.fdm.ns2d import MACGrid, lid_driven
-from couplet.solvers.common.twin import _OneRank, run_inprocess
+from couplet.run.twin import context, run_inprocess
 
 # Ghia et al. 1982, Table I, Re = 100: u along the vertical centre line
 GHIA_Y = np.array([0.9766, 0.9688, 0.9609, 0.9531, 0.8516, 0.7344, 0.6172, 0.5, 0.4531, 0.2813, 0.1719,
@@ -81,8 +80,7 @@ def test_walls_from_an_interface_equal_the_built_in_lid(tmp_path):
     (tmp_path / "c").mkdir()
     from couplet.solvers.fdm.solver import run
 
-    run(Context(case, "cavity", case.domains["cavity"].params, tmp_path / "c", _OneRank(), unis,
-                __import__("logging").getLogger("t")))
+    run(context(case, "cavity", tmp_path / "c", unis))
     unis["lid"].close()
     th.join(10)
     ref = lid_driven(16, 0.01, 0.025)

@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from couplet.interface.case import from_dict, load_case
+from couplet.run.case import from_dict, load_case
 from couplet.interface.errors import ConfigError
 from couplet.solvers.fem.coupling import Checkpoint, ConvergenceMonitor, NotConverging
 from couplet.solvers.fem.expr import Expression, ExpressionError
 from couplet.solvers.fem.mesh import rectangle
 from couplet.solvers.fem.problem import BC, Discretization, ScalarFEM, ThetaStepper, solve_steady
-from couplet.solvers.common.twin import run_inprocess
+from couplet.run.twin import run_inprocess
 
 E = Expression
 U2 = E("sin(pi*x)*cos(pi*y) + x*y")

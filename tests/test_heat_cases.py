@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from couplet.interface.launch import run_case
+from couplet.run.launch import run_case
 
 pytestmark = pytest.mark.mpi
 

@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from couplet.interface.launch import run_case
+from couplet.run.launch import run_case
 
 pytestmark = pytest.mark.mpi
 

@@ -3,7 +3,7 @@ the rank-independence test, energy and pressure on a small box, configuration, o
 import numpy as np
 import pytest
 
-from couplet.interface.config import Where, parse
+from couplet.solvers.common.params import Where, parse
 from couplet.interface.errors import ConfigError
 from couplet.solvers.md.config import Params
 from couplet.solvers.md.initial import fcc_lattice, random_walk_chains

@@ -5,9 +5,8 @@ import numpy as np
 import pytest
 
 from couplet.interface import Hub, create_unifaces
-from couplet.interface.case import from_dict
-from couplet.solvers.common.driver import Context
-from couplet.solvers.common.twin import _OneRank, run_inprocess
+from couplet.run.case import from_dict
+from couplet.run.twin import context, run_inprocess
 from couplet.solvers.common.analytic import startup_channel
 from couplet.solvers.spectral.channel import ChebyshevChannel
 from couplet.solvers.spectral.cheb import cheb, interpolate
@@ -93,8 +92,7 @@ def test_wall_velocity_from_a_peer(tmp_path):
     thread.start()
     unifaces = create_unifaces("channel", ["wall"], 1, 20.0, hub=hub)
     (tmp_path / "channel").mkdir()
-    ctx = Context(case, "channel", case.domains["channel"].params, tmp_path / "channel", _OneRank(), unifaces,
-                  __import__("logging").getLogger("t"))
+    ctx = context(case, "channel", tmp_path / "channel", unifaces)
     from couplet.solvers.spectral.solver import run
 
     m = run(ctx)

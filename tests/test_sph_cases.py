@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from couplet.interface.case import load_case
-from couplet.solvers.common.twin import run_inprocess
+from couplet.run.case import load_case
+from couplet.run.twin import run_inprocess
 
 
 def test_couette_single_resolution(tmp_path):

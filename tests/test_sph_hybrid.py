@@ -3,9 +3,9 @@ import h5py
 import numpy as np
 import pytest
 
-from couplet.interface.case import from_dict, load_case
+from couplet.run.case import from_dict, load_case
 from couplet.interface.errors import ConfigError
-from couplet.solvers.common.twin import run_inprocess
+from couplet.run.twin import run_inprocess
 from couplet.solvers.sph.geometry import Region
 
 

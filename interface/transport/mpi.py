@@ -18,12 +18,11 @@ import sys
 import threading
 import time
 import traceback
-from typing import Any
+from typing import Any, Callable
 
 from mpi4py import MPI
 
 from ..errors import CouplingTimeout, ProtocolError
-from ..runinfo import record_failure
 from .base import Backoff
 
 TAG = 77
@@ -64,8 +63,14 @@ def _wait_all_ranks(what: str, timeout: float) -> None:
         delay = min(2e-3, delay * 2)
 
 
-def install_abort_hook(domain: str) -> None:
-    """Make an uncaught exception in this rank record why and abort the whole MPI job."""
+def install_abort_hook(domain: str, on_failure: Callable[[int, str], None] | None = None) -> None:
+    """Make an uncaught exception in this rank abort the whole MPI job (once per process).
+
+    Before aborting, the hook prints the traceback and calls `on_failure(rank, traceback_text)`
+    (rank within the domain once split_by_domain ran, else in MPI_COMM_WORLD), e.g. to record
+    why the rank died where a launcher looks. Called again, it only replaces `on_failure`."""
+    if on_failure is not None:
+        _setup["on_failure"] = on_failure
     if _setup.get("hook"):
         return
     _setup["hook"] = True
@@ -76,7 +81,12 @@ def install_abort_hook(domain: str) -> None:
         text = "".join(traceback.format_exception(tp, value, tb))
         sys.stderr.write(f"[couplet] domain {domain!r} world rank {rank}: uncaught {tp.__name__}, aborting the job\n{text}")
         sys.stderr.flush()
-        record_failure(domain, _setup["comm"].rank if "comm" in _setup else rank, text)
+        report = _setup.get("on_failure")
+        if report is not None:
+            try:
+                report(_setup["comm"].rank if "comm" in _setup else rank, text)
+            except Exception:  # noqa: BLE001 -- reporting must never keep the job from aborting
+                pass
         _setup["aborting"] = True
         if tp is KeyboardInterrupt:
             previous(tp, value, tb)

@@ -1,38 +1,38 @@
 """The entry point every solver program runs under `mpiexec`.
 
-    python -m couplet.solvers.NAME CONFIG --domain DOMAIN --out RUN_DIR
+    python -m couplet.solvers.NAME RUN/case.json --domain DOMAIN [--out RUN]
 
-`main(Params, run)` loads and validates the case, joins the domain's MPI
-communicator, opens the domain's interfaces, calls `run(ctx)` and writes
-RUN_DIR/DOMAIN/result.json (steps, wall, start-up and coupling time, metrics).
-Any exception is logged to the domain's log and aborts the whole job, so no
-peer is left waiting; the launcher then names the failing domain.
+`main(run, params_cls)` reads the resolved case the launcher wrote (a case.toml is refused with
+a message saying how to get a resolved one), builds this domain's `params_cls` and the samplers
+of its own interfaces, joins the domain's MPI communicator, opens its interfaces, calls
+`run(ctx)` and writes RUN/DOMAIN/result.json (steps, wall, start-up and coupling time, metrics).
+Any exception is logged to the domain's log and aborts the whole job, so no peer is left
+waiting; the rank first records RUN/DOMAIN/failed.rank<R>.txt so the launcher names the domain.
 """
 from __future__ import annotations
 
 import argparse
-import json
+import functools
 import logging
-import os
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from couplet.interface.case import Case, FieldConfig, load_case
-from couplet.interface.errors import ConfigError
-from couplet.interface.runinfo import seconds_since_launch
+from .resolved import FieldConfig, InterfaceConfig, ResolvedCase, RunConfig
+from .rundir import RunDir
 
 
 @dataclass
 class Context:
     """Everything a solver's run(ctx) needs to know about its place in the job."""
 
-    case: Case
+    case: ResolvedCase
     domain: str
     params: Any                  # the solver's validated Params
-    out: Path                    # RUN_DIR/DOMAIN: this domain's output folder
+    interfaces: dict[str, InterfaceConfig]   # this domain's interfaces, samplers built
+    out: Path                    # RUN/DOMAIN: this domain's output folder
     comm: Any                    # MPI communicator of this domain's own ranks
     unifaces: dict               # interface name -> Uniface, for every interface of this domain
     log: logging.Logger
@@ -50,12 +50,12 @@ class Context:
         return self.comm.size
 
     @property
-    def run(self):
+    def run(self) -> RunConfig:
         return self.case.run
 
     def fields(self, interface: str) -> dict[str, FieldConfig]:
-        """The fields of an interface with their configured samplers."""
-        return self.case.interfaces[interface].fields
+        """The fields of one of this domain's interfaces with their configured samplers."""
+        return self.interfaces[interface].fields
 
     def split_fields(self) -> tuple[list, dict]:
         """The interface fields this domain pushes, as [(uniface, field)], and those it fetches,
@@ -68,6 +68,15 @@ class Context:
                 else:
                     receives[field_name] = (uniface, cfg)
         return sends, receives
+
+    def peer_params(self, domain: str):
+        """The Params of another domain when it runs this same solver (for checks that coupled
+        peers agree), validated with this program's Params class; None when it runs another."""
+        if domain == self.domain:
+            return self.params
+        if self.case.domain(domain).solver != self.case.domain(self.domain).solver:
+            return None
+        return self.case.params(domain, type(self.params))
 
     def started(self) -> None:
         """Mark the end of start-up (imports, compilation, set-up): the first step begins now."""
@@ -84,39 +93,40 @@ class Context:
         self._last_progress = now
         info = {"t": float(t), "t_end": self.case.run.t_end, "steps": steps,
                 "wall_s": now - self.t_launch, "startup_s": self.t_started - self.t_launch}
-        tmp = self.out / "progress.json.tmp"
-        tmp.write_text(json.dumps(info))
-        os.replace(tmp, self.out / "progress.json")
+        RunDir.write_json(self.out / RunDir.PROGRESS, info)
 
 
 def _arguments(argv):
     parser = argparse.ArgumentParser(description="couplet solver program (normally started by `couplet run`)")
-    parser.add_argument("config", help="case.toml, case directory or the launcher's resolved case.json")
+    parser.add_argument("config", help="the resolved case RUN/case.json (`couplet check CASE --resolve FILE`"
+                                       " writes one)")
     parser.add_argument("--domain", required=True, help="name of this program's domain in the case")
-    parser.add_argument("--out", default=None, help="run folder (default: runs/<case>-manual)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--out", default=None, help="run folder (default: the folder of CONFIG)")
     return parser.parse_args(argv)
 
 
-def main(run: Callable[[Context], dict], argv: list[str] | None = None) -> None:
-    """Run one solver program: set up, call run(ctx) -> metrics, write result.json."""
-    from couplet.interface import create_unifaces, split_by_domain
-    from couplet.interface.transport.mpi import install_abort_hook
+def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None = None) -> None:
+    """Run one solver program: set up, call run(ctx) -> metrics, write result.json.
 
-    t_launch = time.time() - seconds_since_launch(time.time())
+    `params_cls` is the solver's Params dataclass (None: ctx.params is the domain's plain table);
+    `argv` defaults to sys.argv[1:]."""
+    from couplet.interface import create_unifaces, split_by_domain
+    from couplet.interface.transport.mpi import MPI, install_abort_hook
+
+    t_launch = RunDir.launch_time(default=time.time())
     args = _arguments(sys.argv[1:] if argv is None else argv)
-    install_abort_hook(args.domain)
-    case = load_case(args.config, args.overrides)
-    if args.domain not in case.domains:
-        raise ConfigError(f"{case.file}: --domain {args.domain!r} is not in the case; it has {sorted(case.domains)}")
-    out = Path(args.out or Path("runs") / f"{case.name}-manual") / args.domain
+    install_abort_hook(args.domain)          # from here on an uncaught exception aborts the whole job
+    case = ResolvedCase.read(args.config)
+    run_dir = RunDir(args.out or Path(args.config).parent)
+    install_abort_hook(args.domain, on_failure=functools.partial(run_dir.record_failure, args.domain))
+    params, interfaces = case.params(args.domain, params_cls), case.interfaces_of(args.domain)
+    out = run_dir.domain(args.domain)
     comm = split_by_domain(args.domain, case.run.timeout)
     out.mkdir(parents=True, exist_ok=True)
-    log = _logger(args.domain, out, comm.rank)
-    interfaces = case.interfaces_of(args.domain)
+    log = _logger(args.domain, run_dir.log_file(args.domain, comm.rank), comm.rank)
     unifaces = create_unifaces(args.domain, list(interfaces), {n: i.dim for n, i in interfaces.items()},
                                case.run.timeout)
-    ctx = Context(case, args.domain, case.domains[args.domain].params, out, comm, unifaces, log, t_launch)
+    ctx = Context(case, args.domain, params, interfaces, out, comm, unifaces, log, t_launch)
     log.info("domain %s: %d ranks, interfaces %s", args.domain, comm.size, sorted(unifaces))
     try:
         metrics = run(ctx) or {}
@@ -127,20 +137,14 @@ def main(run: Callable[[Context], dict], argv: list[str] | None = None) -> None:
         uniface.close()
     wall = time.time() - t_launch
     coupling = sum(u.coupling_seconds for u in unifaces.values())
-    coupling = comm.allreduce(coupling, op=_max_op())
+    coupling = comm.allreduce(coupling, op=MPI.MAX)
     if comm.rank == 0:
         ctx.progress(case.run.t_end, ctx.steps, force=True)
         result = {"solver": case.domains[args.domain].solver, "ranks": comm.size, "steps": ctx.steps,
                   "wall_s": wall, "startup_s": (ctx.t_started or time.time()) - t_launch,
                   "coupling_s": coupling, "metrics": {k: _plain(v) for k, v in metrics.items()}}
-        (out / "result.json").write_text(json.dumps(result, indent=1))
+        RunDir.write_json(run_dir.result_file(args.domain), result, indent=1)
     log.info("domain %s done in %.2f s", args.domain, wall)
-
-
-def _max_op():
-    from couplet.interface.transport.mpi import MPI
-
-    return MPI.MAX
 
 
 def _plain(value):
@@ -150,10 +154,10 @@ def _plain(value):
         return value
 
 
-def _logger(domain: str, out: Path, rank: int) -> logging.Logger:
+def _logger(domain: str, path: Path, rank: int) -> logging.Logger:
     log = logging.getLogger(f"couplet.{domain}")
     log.setLevel(logging.INFO if rank == 0 else logging.WARNING)
-    handler = logging.FileHandler(out / f"log.rank{rank}.txt", mode="w")
+    handler = logging.FileHandler(path, mode="w")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     log.addHandler(handler)
     return log

@@ -1,14 +1,14 @@
 """Parameters of the DPD solver program (validated at case load; no numba here).
 
 Reduced DPD units: rc = m = kT = 1 in the standard fluid (every value here may differ).
-The TOML key of `lambda_` is `lambda` (couplet.interface.config maps a trailing underscore).
+The TOML key of `lambda_` is `lambda` (couplet.solvers.common.params maps a trailing underscore).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Literal
 
-from couplet.interface.config import require
+from couplet.solvers.common.params import require
 
 
 @dataclass

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from couplet.interface.config import require
+from couplet.solvers.common.params import require
 
 
 @dataclass

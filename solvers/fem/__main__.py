@@ -1,7 +1,8 @@
-"""python -m couplet.solvers.fem CONFIG --domain NAME --out RUN_DIR"""
+"""python -m couplet.solvers.fem RUN/case.json --domain DOMAIN [--out RUN] (normally started by `couplet run`)."""
 from couplet.solvers.common.driver import main
 
+from .config import Params
 from .solver import run
 
 if __name__ == "__main__":
-    main(run)
+    main(run, Params)

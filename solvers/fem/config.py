@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from couplet.interface.config import require
+from couplet.solvers.common.params import require
 
 from .expr import Expression, ExpressionError
 from .mesh import BOUNDARIES

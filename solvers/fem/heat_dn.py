@@ -93,7 +93,7 @@ def run_participant(ctx, link: Link, where: str) -> dict:
     part = Participant(p, dt)
     for name, frm in (("heat_flux", "dirichlet"), ("temperature", "neumann")):
         cfg = link.fields.get(name)
-        src = ctx.case.domains[cfg.source].params.coupling.role if cfg is not None else None
+        src = ctx.peer_params(cfg.source).coupling.role if cfg is not None else None
         if src != frm:
             raise ConfigError(f"{ctx.case.file}: interfaces.{link.uniface.name}.fields.{name}: the field must"
                               f" exist and come from the {frm} participant")

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from couplet.interface.config import as_dict
+from couplet.solvers.common.params import as_dict
 from couplet.interface.errors import ConfigError
 
 from .coupling import ConvergenceMonitor, Link
@@ -56,8 +56,8 @@ def _peer(ctx, uniface, where) -> str:
 
 def _check_agree(ctx, peer: str, where: str) -> None:
     """Both programs of a coupled pair must agree on the shared settings."""
-    mine, theirs = ctx.params, ctx.case.domains[peer].params
-    if not hasattr(theirs, "coupling"):
+    mine, theirs = ctx.params, ctx.peer_params(peer)
+    if theirs is None:
         raise ConfigError(f"{where}: the peer domain {peer!r} is not a FEM domain")
     shared = ["problem", "coupling.tolerance", "coupling.max_iterations", "coupling.acceleration"]
     if mine.coupling.role in ("schwarz", "robin"):

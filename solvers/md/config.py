@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from couplet.interface.config import require
+from couplet.solvers.common.params import require
 
 WCA_RC = 2.0 ** (1.0 / 6.0)
 

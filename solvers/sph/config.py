@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from couplet.interface.config import require
+from couplet.solvers.common.params import require
 
 KERNELS = ("quintic", "wendland_c2", "wendland_c4", "lucy")
 

@@ -5,7 +5,7 @@ dt = 0.01 (small-dt literature pressure 23.64), and on 2 ranks.
 """
 import pytest
 
-from couplet.interface.launch import run_case
+from couplet.run.launch import run_case
 
 pytestmark = [pytest.mark.mpi, pytest.mark.slow]
 

@@ -99,7 +99,7 @@ def test_four_ranks_in_a_2x2_grid_follow_the_one_rank_trajectory(tmp_path):
 
 
 def test_restart_on_two_ranks_is_bit_identical(tmp_path):
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     common = ["domains.dpd.ranks=2", "domains.dpd.params.box=[8.0, 5.0, 5.0]", "domains.dpd.params.plots=false",
               "run.t_equil=0.4"]
@@ -122,7 +122,7 @@ def test_restart_on_two_ranks_is_bit_identical(tmp_path):
 
 
 def test_dpd_program_on_two_ranks_through_the_launcher(tmp_path):
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     summary = run_case("dpd-equilibrium", out=tmp_path, quiet=True,
                        overrides=["run.t_end=4", "run.t_equil=0.8", "domains.dpd.ranks=2",
@@ -137,7 +137,7 @@ def test_dpd_program_on_two_ranks_through_the_launcher(tmp_path):
 def test_couette_walls_on_two_ranks_through_the_launcher(tmp_path):
     """Two ranks split along the wall axis (Newton mode on a non-periodic axis): the run ends on
     every rank and reports the wall metrics (the final wall counts are reduced by every rank)."""
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     summary = run_case("dpd-couette-walls", out=tmp_path, quiet=True,
                        overrides=["run.t_end=8", "run.t_equil=4", "domains.dpd.ranks=2"])
@@ -148,7 +148,7 @@ def test_couette_walls_on_two_ranks_through_the_launcher(tmp_path):
 
 
 def test_box_too_small_for_two_ranks_fails_cleanly(tmp_path):
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     summary = run_case("dpd-equilibrium", out=tmp_path, quiet=True,
                        overrides=["run.t_end=1", "run.t_equil=0.2", "domains.dpd.ranks=2",

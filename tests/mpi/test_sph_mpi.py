@@ -2,8 +2,8 @@
 gives the one-rank results (rank independence of the SPH passes, the ghost densities, the coupling)."""
 import pytest
 
-from couplet.interface.launch import run_case
-from couplet.solvers.common.twin import run_inprocess
+from couplet.run.launch import run_case
+from couplet.run.twin import run_inprocess
 
 pytestmark = pytest.mark.mpi
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from couplet.interface.launch import run_case
+from couplet.run.launch import run_case
 
 PROGRAMS = Path(__file__).parent / "programs"
 pytestmark = pytest.mark.mpi

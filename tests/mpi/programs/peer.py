@@ -1,9 +1,11 @@
-"""A third-party program that uses couplet.interface directly (for the MPI tests).
+"""A third-party program that uses the coupling library couplet.interface alone (for the MPI tests).
 
-Started by the launcher as `python peer.py CONFIG --domain D --out RUN`. Its
-parameters (a plain table in the case) choose a behaviour: exchange data
-many-to-many, never commit, crash, exit early, or send one large frame.
-Rank r of each domain owns the slab r < x < r + 1 (n points).
+Started by the launcher as `python peer.py RUN/case.json --domain D --out RUN`.
+It reads its parameters (a plain table) from the resolved case as plain JSON
+and, if a rank dies, leaves the traceback in RUN/D/failed.rank<R>.txt, where
+the launcher looks for the failing domain. The parameters choose a behaviour:
+exchange data many-to-many, never commit, crash, exit early, or send one
+large frame. Rank r of each domain owns the slab r < x < r + 1 (n points).
 """
 import json
 import sys
@@ -13,13 +15,22 @@ from pathlib import Path
 import numpy as np
 
 from couplet.interface import Box, create_unifaces, spatial, split_by_domain, temporal
-from couplet.interface.case import load_case
+from couplet.interface.transport.mpi import install_abort_hook
 
 config, domain = sys.argv[1], sys.argv[sys.argv.index("--domain") + 1]
 out = Path(sys.argv[sys.argv.index("--out") + 1]) / domain
-case = load_case(config)
-p = case.domains[domain].params
-peer = next(d for d in case.domains if d != domain)
+
+
+def record_failure(rank, text):   # written whole, then renamed: never seen half-written
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f".failed.rank{rank}.tmp").write_text(text)
+    (out / f".failed.rank{rank}.tmp").replace(out / f"failed.rank{rank}.txt")
+
+
+install_abort_hook(domain, on_failure=record_failure)
+case = json.loads(Path(config).read_text())
+p = case["domains"][domain]["params"]
+peer = next(d for d in case["domains"] if d != domain)
 comm = split_by_domain(domain)
 link = create_unifaces(domain, ["link"], dim=3, timeout=p.get("timeout", 20.0))["link"]
 rank, n = comm.rank, p.get("n", 100)

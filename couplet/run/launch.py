@@ -3,14 +3,16 @@
     mpiexec -n R1 python -m couplet.solvers.A RUN/case.json --domain a --out RUN
           : -n R2 python -m couplet.solvers.B RUN/case.json --domain b --out RUN
 
-Each domain writes RUN/<domain>/progress.json while it runs and result.json
-when it ends; a rank that dies writes RUN/<domain>/failed.rank<R>.txt before
-aborting the job. The launcher merges these into RUN/summary.json and never
-leaves processes behind (the job runs in its own process group).
+RUN/case.json is the resolved case (Case.resolved()): each program reads its
+own domain's part. Each domain writes RUN/<domain>/progress.json while it runs
+and result.json when it ends; a rank that dies writes
+RUN/<domain>/failed.rank<R>.txt before aborting the job (the layout is
+couplet.solvers.common.rundir.RunDir). The launcher merges these into
+RUN/summary.json and never leaves processes behind (the job runs in its own
+process group).
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
@@ -22,8 +24,9 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from couplet.solvers.common.rundir import RunDir
+
 from .case import Case, load_case
-from .runinfo import LAUNCH_TIME_ENV, RUN_DIR_ENV, failures
 
 log = logging.getLogger("couplet.launch")
 
@@ -38,6 +41,7 @@ def mpiexec() -> str:
 
 
 def build_command(case: Case, config: Path, run_dir: Path) -> list[str]:
+    """The mpiexec MPMD command line: one `-n RANKS python PROGRAM CONFIG --domain D --out RUN` per domain."""
     cmd = [mpiexec()]
     for i, (name, dom) in enumerate(case.domains.items()):
         if i:
@@ -51,17 +55,16 @@ def default_out(case: Case) -> Path:
     return Path("runs") / f"{case.name}-{datetime.now().strftime('%Y%m%d-%H%M%S-%f')}"
 
 
-def _read_json(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
+def write_resolved(case: Case, path: Path) -> Path:
+    """Write the resolved case (what every program of the job reads) to `path`."""
+    RunDir.write_json(Path(path), case.resolved(), indent=1)
+    return Path(path)
 
 
-def _progress_line(case: Case, run_dir: Path, t0: float) -> str:
+def _progress_line(case: Case, run: RunDir, t0: float) -> str:
     parts = []
     for name in case.domains:
-        info = _read_json(run_dir / name / "progress.json")
+        info = run.read_json(run.progress_file(name))
         if not info:
             parts.append(f"{name}: starting")
             continue
@@ -96,22 +99,18 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         case = load_case(case, overrides)
     elif overrides:
         raise ValueError("run_case: pass overrides with a case name or path, not with a loaded Case")
-    run_dir = Path(out) if out is not None else default_out(case)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    for stale in list(run_dir.glob("*/failed.rank*.txt")) + list(run_dir.glob("*/result.json")) \
-            + list(run_dir.glob("*/progress.json")):
-        stale.unlink()
-    config = run_dir / "case.json"
-    config.write_text(json.dumps({"case": case.name, "case_dir": str(case.dir.resolve()), **case.raw}, indent=1))
-    cmd = build_command(case, config.resolve(), run_dir.resolve())
-    env = dict(os.environ, **{RUN_DIR_ENV: str(run_dir.resolve()), "NUMBA_NUM_THREADS": "1",
-                              "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"})
+    run = RunDir(Path(out) if out is not None else default_out(case))
+    run.path.mkdir(parents=True, exist_ok=True)
+    run.clear_reports()
+    config = write_resolved(case, run.case_file)
+    cmd = build_command(case, config.resolve(), run.path.resolve())
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     say = (lambda *a, **kw: None) if quiet else (lambda msg, **kw: print(msg, file=sys.stderr, **kw))
     say(" ".join(cmd))
     t0 = time.perf_counter()
-    env[LAUNCH_TIME_ENV] = repr(time.time())
+    env.update(run.launch_environment())
     status, error = "ok", None
-    with open(run_dir / "mpiexec.log", "w") as job_log:
+    with open(run.job_log, "w") as job_log:
         proc = subprocess.Popen(cmd, stdout=job_log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
         try:
             last = 0.0
@@ -121,7 +120,7 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
                 now = time.perf_counter()
                 if now - last > (0.5 if tty else 5.0):
                     last = now
-                    say(_progress_line(case, run_dir, t0), end="\r" if tty else "\n")
+                    say(_progress_line(case, run, t0), end="\r" if tty else "\n")
             if tty:
                 say("")
         except KeyboardInterrupt:
@@ -132,7 +131,7 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     wall = time.perf_counter() - t0
     domains, metrics = {}, {}
     for name, dom in case.domains.items():
-        result = _read_json(run_dir / name / "result.json")
+        result = run.read_json(run.result_file(name))
         entry = {"solver": dom.solver, "ranks": dom.ranks}
         if result:
             entry.update({k: result[k] for k in ("steps", "wall_s", "startup_s", "coupling_s") if k in result})
@@ -142,7 +141,7 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         domains[name] = entry
     rc = proc.returncode
     if status == "ok":
-        failed = failures(run_dir)
+        failed = run.failures()
         if failed:
             name, text = next(iter(failed.items()))
             reason = text.strip().splitlines()[-1] if text.strip() else "unknown error"
@@ -151,7 +150,7 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
             silent = [n for n in case.domains if "steps" not in domains[n]]
             status = "failed"
             error = (f"mpiexec exited with code {rc}; domain(s) {silent} wrote no result"
-                     f" (see {run_dir / 'mpiexec.log'})")
+                     f" (see {run.job_log})")
     checks = {}
     for key, check in case.metrics.items():
         value = metrics.get(key)
@@ -159,6 +158,6 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
                        **{k: v for k, v in vars(check).items() if v not in (None, 0.0)}}
     summary = {"case": case.name, "status": status, "wall_s": wall, "domains": domains, "metrics": metrics,
                "checks": checks, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
-    summary["out"] = str(run_dir)
+    run.write_json(run.summary_file, summary, indent=1, default=str)
+    summary["out"] = str(run.path)
     return summary

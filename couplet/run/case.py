@@ -4,43 +4,31 @@ A Case is data: which solver programs run with how many ranks and which
 parameters, which interfaces join them with which samplers, how long the run
 lasts, and which metrics it must meet. Validation happens here, at load time,
 and every error names the file and dotted key. Solver parameters are checked
-against the solver's own `Params` dataclass (module `<solver>.config`).
+against the solver's own `Params` dataclass (module `<solver>.config`): this
+module is where a solver name becomes a program. `Case.resolved()` is the
+plain data the launcher writes to RUN/case.json for the programs to read
+(couplet.solvers.common.resolved).
 """
 from __future__ import annotations
 
 import copy
 import dataclasses
 import importlib
-import json
 import tomllib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import spatial as spatial_mod
-from . import temporal as temporal_mod
-from .config import Where, as_dict, check_keys, did_you_mean, parse, require
-from .errors import ConfigError
+import couplet.solvers
+from couplet.interface.errors import ConfigError
+from couplet.solvers.common.params import Where, as_dict, check_keys, did_you_mean, parse, require
+from couplet.solvers.common.resolved import FORMAT, InterfaceConfig, RunConfig, parse_interface
 
-REPO_CASES = Path(__file__).resolve().parent.parent / "cases"
+REPO_CASES = Path(__file__).resolve().parents[2] / "cases"
+SOLVERS_DIR = Path(couplet.solvers.__file__).resolve().parent
 CASE_TABLES = ("problem", "coupling", "mesh")   # case-wide tables, merged into every domain's params taking them
 DEFAULT_CASE = "heat-1d-split"
-
-
-@dataclass
-class RunConfig:
-    t_end: float
-    dt_comm: float | None = None    # communication interval, where a case uses one
-    t_equil: float = 0.0            # equilibration time before measuring (particle cases)
-    seed: int = 1
-    timeout: float = 120.0          # seconds a fetch may wait for a peer before CouplingTimeout
-
-    def __post_init__(self):
-        require(self.t_end > 0, "t_end", f"must be > 0, got {self.t_end}")
-        require(self.dt_comm is None or self.dt_comm > 0, "dt_comm", f"must be > 0, got {self.dt_comm}")
-        require(self.t_equil >= 0, "t_equil", f"must be >= 0, got {self.t_equil}")
-        require(self.timeout > 0, "timeout", f"must be > 0 seconds, got {self.timeout}")
 
 
 @dataclass
@@ -62,20 +50,6 @@ class DomainConfig:
         if self.solver.endswith(".py"):
             return [str((case_dir / self.solver).resolve())]
         return ["-m", self.module]
-
-
-@dataclass
-class FieldConfig:
-    source: str          # the domain that pushes the field ("from" in the file)
-    spatial: Any
-    temporal: Any
-
-
-@dataclass
-class InterfaceConfig:
-    domains: list[str]
-    fields: dict[str, FieldConfig] = field(default_factory=dict)
-    dim: int = 3
 
 
 @dataclass
@@ -115,8 +89,12 @@ class Case:
         return {n: i for n, i in self.interfaces.items() if domain in i.domains}
 
     def resolved(self) -> dict:
-        """The full config, defaults included, as plain data (for summary.json)."""
-        return {"run": as_dict(self.run), **self.tables,
+        """The full config, defaults included, as plain data: RUN/case.json, and summary.json's config.
+
+        Each domain's params are its validated Params as plain data (case-wide tables merged in),
+        so a program rebuilds exactly the same Params from them without this module."""
+        return {"format": FORMAT, "case": self.name, "file": self.file, "case_dir": str(self.dir.resolve()),
+                "run": as_dict(self.run), **self.tables,
                 "domains": {n: {"solver": d.solver, "ranks": d.ranks, "params": as_dict(d.params)}
                             for n, d in self.domains.items()},
                 "interfaces": self.raw.get("interfaces", {}),
@@ -164,16 +142,14 @@ def apply_overrides(raw: dict, overrides: list[str], file: str) -> dict:
 
 
 def load_case(path_or_name: str | Path | None = None, overrides: list[str] | None = None) -> Case:
-    """Load and validate a case (TOML file, case directory, case name, or a resolved JSON config)."""
+    """Load and validate a case (a case.toml, a case directory or a case name)."""
     path = find_case(path_or_name)
     file = str(path)
     try:
-        raw = json.loads(path.read_text()) if path.suffix == ".json" else tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{file}: not valid TOML/JSON: {exc}") from None
-    name = raw.pop("case", None) or path.parent.name
-    case_dir = Path(raw.pop("case_dir", None) or path.parent)
-    return from_dict(raw, name, file, overrides, case_dir)
+        raw = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{file}: not valid TOML: {exc}") from None
+    return from_dict(raw, path.parent.name, file, overrides, path.parent)
 
 
 def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = None,
@@ -190,7 +166,7 @@ def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = Non
     if not isinstance(raw["domains"], dict) or not raw["domains"]:
         raise top.key("domains").error("expected at least one [domains.NAME] table")
     domains = {n: _domain(n, t, top.key("domains").key(n), case_dir) for n, t in merged["domains"].items()}
-    interfaces = {n: _interface(n, t, domains, top.key("interfaces").key(n))
+    interfaces = {n: parse_interface(t, domains, top.key("interfaces").key(n))
                   for n, t in raw.get("interfaces", {}).items()}
     metrics = {n: parse(MetricCheck, t, top.key("metrics").key(n)) for n, t in raw.get("metrics", {}).items()}
     tables = {k: raw[k] for k in CASE_TABLES if k in raw}
@@ -248,6 +224,11 @@ def solver_params_class(module: str):
         raise
 
 
+def known_solvers() -> list[str]:
+    """The solver programs of couplet (folders of couplet.solvers with a __main__)."""
+    return sorted(p.name for p in SOLVERS_DIR.iterdir() if (p / "__main__.py").is_file())
+
+
 def _domain(name: str, table: dict, where: Where, case_dir: Path) -> DomainConfig:
     if "/" in name:
         raise where.error("domain names may not contain '/'")
@@ -264,8 +245,7 @@ def _domain(name: str, table: dict, where: Where, case_dir: Path) -> DomainConfi
         try:
             importlib.import_module(base)
         except ModuleNotFoundError:
-            known = sorted(p.name for p in (REPO_CASES.parent / "solvers").iterdir()
-                           if (p / "__main__.py").is_file())
+            known = known_solvers()
             raise where.key("solver").error(f"unknown solver {dom.solver!r}{did_you_mean(dom.solver, known)};"
                                             f" expected one of {known}") from None
     params_cls = solver_params_class(dom.module)
@@ -274,35 +254,3 @@ def _domain(name: str, table: dict, where: Where, case_dir: Path) -> DomainConfi
     elif not isinstance(dom.params, dict):
         raise where.key("params").error("expected a table")
     return dom
-
-
-def _interface(name: str, table: dict, domains: dict, where: Where) -> InterfaceConfig:
-    if not isinstance(table, dict):
-        raise where.error("expected a table")
-    check_keys(table, ["domains", "fields", "dim"], where)
-    doms = table.get("domains")
-    if not (isinstance(doms, list) and len(doms) == 2 and len(set(doms)) == 2):
-        raise where.key("domains").error(f"expected a list of two different domain names, found {doms!r}")
-    for i, d in enumerate(doms):
-        if d not in domains:
-            raise where.key("domains").key(i).error(f"unknown domain {d!r}{did_you_mean(str(d), domains)};"
-                                                    f" expected one of {sorted(domains)}")
-    dim = table.get("dim", 3)
-    if not isinstance(dim, int) or isinstance(dim, bool) or dim < 1:
-        raise where.key("dim").error(f"expected an integer >= 1, found {dim!r}")
-    fields = {}
-    for fname, ftable in table.get("fields", {}).items():
-        fw = where.key("fields").key(fname)
-        if not isinstance(ftable, dict):
-            raise fw.error("expected a table")
-        check_keys(ftable, ["from", "spatial", "temporal"], fw)
-        source = ftable.get("from")
-        if source not in doms:
-            raise fw.key("from").error(f"expected one of the interface's domains {doms}, found {source!r}")
-        for key in ("spatial", "temporal"):
-            if key not in ftable:
-                raise fw.key(key).error("missing sampler table, e.g. { kind = \"exact\" }")
-        sp = spatial_mod.from_config(ftable["spatial"], f"{fw.file}: {fw.key('spatial').path}")
-        tp = temporal_mod.from_config(ftable["temporal"], f"{fw.file}: {fw.key('temporal').path}")
-        fields[fname] = FieldConfig(source, sp, tp)
-    return InterfaceConfig(list(doms), fields, dim)

@@ -6,14 +6,24 @@ The same protocol as `couplet run` without MPI or start-up cost, for fast tests 
     results["dirichlet"]["max_error"]
 
 Each domain must run on one rank. A domain that raises closes its interfaces, so its peer stops with
-PeerFinished instead of waiting for the timeout; the first error is re-raised.
+PeerFinished instead of waiting for the timeout; the first error is re-raised. Each program gets its
+Context the way `couplet run` gives it one: from the resolved case (RUN/case.json's data), building
+only its own Params and interfaces.
 """
 from __future__ import annotations
 
 import importlib
+import json
 import logging
 import threading
 from pathlib import Path
+
+from couplet.interface import Hub, create_unifaces
+from couplet.interface.errors import PeerFinished
+from couplet.solvers.common.driver import Context
+from couplet.solvers.common.resolved import ResolvedCase
+
+from .case import Case, load_case, solver_params_class
 
 
 class _OneRank:
@@ -29,12 +39,18 @@ class _OneRank:
         pass
 
 
+def context(case: Case, domain: str, out, unifaces: dict, comm=None, log=None) -> Context:
+    """The Context a program of `domain` gets under `couplet run`, built from the resolved case.
+
+    `out` is the domain's output folder; `unifaces` its open interfaces; `comm` defaults to one rank."""
+    resolved = ResolvedCase.from_data(json.loads(json.dumps(case.resolved())))   # as RUN/case.json has it
+    params = resolved.params(domain, solver_params_class(case.domains[domain].module))
+    return Context(resolved, domain, params, resolved.interfaces_of(domain), Path(out),
+                   comm if comm is not None else _OneRank(), unifaces, log or logging.getLogger(f"couplet.twin.{domain}"))
+
+
 def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, dict]:
     """Run all domains of `case` (name, path or Case) in threads; returns domain -> metrics."""
-    from couplet.interface import Hub, create_unifaces
-    from couplet.interface.case import Case, load_case
-    from couplet.solvers.common.driver import Context
-
     case = case if isinstance(case, Case) else load_case(case, overrides)
     out = Path(out)
     hub = Hub()
@@ -49,8 +65,7 @@ def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, di
             unifaces = create_unifaces(name, list(interfaces), {n: i.dim for n, i in interfaces.items()},
                                        case.run.timeout, hub=hub)
             (out / name).mkdir(parents=True, exist_ok=True)
-            ctx = Context(case, name, dom.params, out / name, _OneRank(), unifaces,
-                          logging.getLogger(f"couplet.twin.{name}"))
+            ctx = context(case, name, out / name, unifaces)
             run = importlib.import_module(f"{dom.module}.solver").run
             results[name] = run(ctx) or {}
         except BaseException as exc:  # noqa: BLE001 -- reported below
@@ -68,8 +83,6 @@ def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, di
     for t in threads:
         t.join(case.run.timeout * 2)
     if errors:
-        from couplet.interface.errors import PeerFinished
-
         first = sorted(errors.items(), key=lambda kv: isinstance(kv[1], PeerFinished))[0][1]
         raise first
     alive = [t.name for t in threads if t.is_alive()]

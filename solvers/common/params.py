@@ -1,19 +1,23 @@
-"""Typed validation of nested config tables into dataclasses.
+"""Typed validation of nested parameter tables into dataclasses.
 
-`parse(cls, table, where)` turns a dict (from TOML) into the dataclass `cls`,
-checking every key and type. Errors name the file and dotted key path, what
-was expected and what was found, and suggest the nearest key for typos.
-Solvers describe their parameters as plain dataclasses and call `parse`.
+`parse(cls, table, where)` turns a dict (from TOML or JSON) into the dataclass
+`cls`, checking every key and type. Errors name the file and dotted key path,
+what was expected and what was found, and suggest the nearest key for typos.
+Solvers describe their parameters as plain dataclasses (`<solver>/config.py`)
+and the run layer (couplet.run) calls `parse` on them; it lives here, beside
+the solvers, because the solver programs rebuild their own Params from the
+resolved case too.
 """
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import types
 import typing
 from typing import Any, get_args, get_origin
 
-from .errors import ConfigError
+from couplet.interface.errors import ConfigError, did_you_mean
+
+__all__ = ["Where", "did_you_mean", "check_keys", "convert", "key_of", "parse", "require", "as_dict"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,11 +33,6 @@ class Where:
 
     def error(self, msg: str) -> ConfigError:
         return ConfigError(f"{self.file}: {self.path or '<top>'}: {msg}")
-
-
-def did_you_mean(name: str, choices) -> str:
-    close = difflib.get_close_matches(name, list(choices), n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def check_keys(table: dict, allowed, where: Where) -> None:
