@@ -1,10 +1,15 @@
 """Measurements on particle runs: block averages, radial distribution function, binned profiles.
 
-Plain numpy/scipy (no numba): these run on samples, not every step.
+The radial distribution function counts pairs in numba on a cell grid of its own (cells of at
+least rmax / 2, so r > rc costs no more than the pairs it finds); profiles are one bincount pass
+per sum. Nothing here materialises the list of pairs.
 """
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+RDF_CELLS_PER_RMAX = 2        # the RDF's cells are >= rmax / 2 wide: its stencil reaches 2 cells
 
 
 def block_average(samples, blocks: int = 10):
@@ -33,17 +38,13 @@ class RDF:
         self.norm = 0.0
 
     def add(self, x, box) -> None:
-        from scipy.spatial import cKDTree
-
+        """One configuration: every pair at minimum-image distance r <= min(rmax, box / 2) counts twice."""
         box = np.asarray(box, float)
         rmax = min(self.edges[-1], 0.5 * box.min() - 1e-9)
         x = np.mod(np.asarray(x, float), box)
-        tree = cKDTree(x, boxsize=box)
-        pairs = tree.query_pairs(rmax, output_type="ndarray")
-        d = x[pairs[:, 0]] - x[pairs[:, 1]]
-        d -= box * np.round(d / box)
-        r = np.sqrt((d ** 2).sum(1))
-        self.counts += 2.0 * np.histogram(r, self.edges)[0]
+        hist = np.zeros(len(self.counts), np.int64)
+        _rdf_pair_counts(np.ascontiguousarray(x), box, rmax, self.edges, hist)
+        self.counts += 2.0 * hist
         n = len(x)
         self.norm += n * n / np.prod(box)          # N * rho
         self.rmax_used = rmax
@@ -57,6 +58,113 @@ class RDF:
         shell = 4.0 / 3.0 * np.pi * (self.edges[1:] ** 3 - self.edges[:-1] ** 3)
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.counts / (self.norm * shell) if self.norm else np.zeros_like(shell)
+
+
+@njit(cache=True)
+def _rdf_pair_counts(x, box, rmax, edges, hist):
+    """hist[k] += the pairs i < j with r_ij <= rmax in [edges[k], edges[k+1]) (last bin closed).
+
+    Cells of width >= rmax / RDF_CELLS_PER_RMAX on axes long enough for 2 reach + 1 of them,
+    one cell on shorter axes; a half stencil of z-strips (the home column from the home cell
+    up, then the forward columns) visits each pair once. Minimum image: the strip's shift on
+    gridded axes, rint (as numpy.round) on one-cell axes, which give the same dx bit for bit
+    for every pair within rmax. The bin is the one numpy.histogram's searchsorted finds."""
+    n = x.shape[0]
+    reach = np.zeros(3, np.int64)
+    nc = np.ones(3, np.int64)
+    for d in range(3):
+        m = int(box[d] * RDF_CELLS_PER_RMAX / rmax)
+        if m >= 2 * RDF_CELLS_PER_RMAX + 1:
+            nc[d], reach[d] = m, RDF_CELLS_PER_RMAX
+    total = nc[0] * nc[1] * nc[2]
+    cell = np.empty(n, np.int64)
+    start = np.zeros(total + 1, np.int64)
+    for i in range(n):                          # counting sort by cell
+        c = 0
+        for d in range(3):
+            k = min(max(int(x[i, d] / box[d] * nc[d]), 0), nc[d] - 1)
+            c = c * nc[d] + k
+        cell[i] = c
+        start[c + 1] += 1
+    for c in range(total):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    px, py, pz = np.empty(n), np.empty(n), np.empty(n)
+    for i in range(n):
+        k = fill[cell[i]]
+        px[k], py[k], pz[k] = x[i, 0], x[i, 1], x[i, 2]
+        fill[cell[i]] += 1
+    gridded = reach[0] > 0 and reach[1] > 0 and reach[2] > 0
+    nb = len(edges) - 1
+    inv_w = nb / (edges[nb] - edges[0])
+    r2_cut = (rmax * (1.0 + 1e-12)) ** 2       # a safe first test; the exact one is on r
+    r2 = np.empty(n)
+    for cx in range(nc[0]):
+        for cy in range(nc[1]):
+            for cz in range(nc[2]):
+                home = (cx * nc[1] + cy) * nc[2] + cz
+                for ox in range(0, reach[0] + 1):
+                    for oy in range(-reach[1], reach[1] + 1):
+                        if ox == 0 and oy < 0:
+                            continue
+                        own_column = ox == 0 and oy == 0
+                        bx, sx = cx + ox, 0.0
+                        if bx >= nc[0]:
+                            bx, sx = bx - nc[0], box[0]
+                        by, sy = cy + oy, 0.0
+                        if by >= nc[1]:
+                            by, sy = by - nc[1], box[1]
+                        elif by < 0:
+                            by, sy = by + nc[1], -box[1]
+                        col = (bx * nc[1] + by) * nc[2]
+                        z0 = cz if own_column else cz - reach[2]
+                        z1 = cz + reach[2]
+                        # up to three runs of contiguous cells: below 0 (wrapped), inside, above nc
+                        for run in range(3):
+                            if run == 0:
+                                lo, hi, sz = z0 + nc[2], nc[2] - 1, -box[2]
+                                if z0 >= 0:
+                                    continue
+                            elif run == 1:
+                                lo, hi, sz = max(z0, 0), min(z1, nc[2] - 1), 0.0
+                            else:
+                                lo, hi, sz = 0, z1 - nc[2], box[2]
+                                if z1 < nc[2]:
+                                    continue
+                            if nc[2] == 1:
+                                if run != 1:
+                                    continue
+                                lo, hi = 0, 0
+                            jb, je = start[col + lo], start[col + hi + 1]
+                            for i in range(start[home], start[home + 1]):
+                                j0 = i + 1 if (own_column and run == 1) else jb
+                                if gridded:
+                                    for j in range(j0, je):
+                                        dx = px[i] - px[j] - sx
+                                        dy = py[i] - py[j] - sy
+                                        dz = pz[i] - pz[j] - sz
+                                        r2[j] = dx * dx + dy * dy + dz * dz
+                                else:
+                                    for j in range(j0, je):
+                                        dx = px[i] - px[j]
+                                        dy = py[i] - py[j]
+                                        dz = pz[i] - pz[j]
+                                        dx = dx - sx if reach[0] else dx - box[0] * np.rint(dx / box[0])
+                                        dy = dy - sy if reach[1] else dy - box[1] * np.rint(dy / box[1])
+                                        dz = dz - sz if reach[2] else dz - box[2] * np.rint(dz / box[2])
+                                        r2[j] = dx * dx + dy * dy + dz * dz
+                                for j in range(j0, je):
+                                    if r2[j] > r2_cut:
+                                        continue
+                                    r = np.sqrt(r2[j])
+                                    if r > rmax or r < edges[0] or r > edges[nb]:
+                                        continue
+                                    k = min(int((r - edges[0]) * inv_w), nb - 1)
+                                    while k > 0 and r < edges[k]:
+                                        k -= 1
+                                    while k < nb - 1 and r >= edges[k + 1]:
+                                        k += 1
+                                    hist[k] += 1
 
 
 class Profiles:
