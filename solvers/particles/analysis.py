@@ -186,18 +186,13 @@ class Profiles:
 
     def add(self, x, v, virial=None) -> None:
         """One sample; virial [n, 6] is each particle's share of sum r_ij F_ij (xx yy zz xy xz yz)."""
-        k = np.floor((np.asarray(x)[:, self.axis] - self.lo) / self.length * self.bins).astype(np.int64)
-        inside = (k >= 0) & (k < self.bins)
-        k, v = k[inside], np.asarray(v)[inside]
-        virial = None if virial is None else np.asarray(virial)[inside]
-        s = self.sums
-        s[0] += np.bincount(k, minlength=self.bins)
-        for d in range(3):
-            s[1 + d] += np.bincount(k, v[:, d], minlength=self.bins)
-        for c, (a, b) in enumerate(self.PAIRS):
-            s[4 + c] += np.bincount(k, v[:, a] * v[:, b], minlength=self.bins)
-            if virial is not None:
-                s[10 + c] += np.bincount(k, virial[:, c], minlength=self.bins)
+        x, v = np.asarray(x, float), np.ascontiguousarray(v, dtype=float)
+        has_virial = virial is not None
+        virial = np.ascontiguousarray(virial, dtype=float) if has_virial else np.zeros((0, 6))
+        sample = _profile_sums(np.ascontiguousarray(x[:, self.axis]), v, virial, has_virial,
+                               self.lo, self.length, self.bins)
+        rows = 16 if has_virial else 10
+        self.sums[:rows] += sample[:rows]
         self.samples += 1
 
     def result(self, sums=None):
@@ -222,3 +217,25 @@ class Profiles:
             out["temperature"] = np.mean(kin, axis=0)
         centres = self.lo + (np.arange(self.bins) + 0.5) * self.length / self.bins
         return centres, out
+
+
+@njit(cache=True)
+def _profile_sums(xa, v, virial, has_virial, lo, length, bins):
+    """One sample's per-bin sums [16, bins] (Profiles.sums' rows) in one pass.
+
+    Each bin's sums run in particle order, as numpy.bincount's do."""
+    out = np.zeros((16, bins))
+    for i in range(xa.shape[0]):
+        k = np.floor((xa[i] - lo) / length * bins)
+        if not (k >= 0 and k < bins):
+            continue
+        b = int(k)
+        out[0, b] += 1.0
+        for d in range(3):
+            out[1 + d, b] += v[i, d]
+        for c in range(6):
+            a, e = (0, 1, 2, 0, 0, 1)[c], (0, 1, 2, 1, 2, 2)[c]
+            out[4 + c, b] += v[i, a] * v[i, e]
+            if has_virial:
+                out[10 + c, b] += virial[i, c]
+    return out
