@@ -75,8 +75,11 @@ def _report(summary: dict) -> None:
         print(f"error: {summary['error']}", file=sys.stderr)
     for name, dom in summary["domains"].items():
         if "steps" in dom:
+            cpu = f", {dom['cpu_s']:.2f} CPU-s" if "cpu_s" in dom else ""
             print(f"  {name}: {dom['solver']} x{dom['ranks']}, {dom['steps']} steps, {dom['wall_s']:.2f} s"
-                  f" (start-up {dom['startup_s']:.2f} s, coupling {dom['coupling_s']:.2f} s)")
+                  f" (start-up {dom['startup_s']:.2f} s, coupling {dom['coupling_s']:.2f} s{cpu})")
+    for warning in summary.get("warnings", []):
+        print(f"warning: {warning}", file=sys.stderr)
     for key, value in summary["metrics"].items():
         check = summary["checks"].get(key)
         mark = "" if check is None else ("  [pass]" if check["pass"] else "  [FAIL]")

@@ -129,12 +129,14 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         finally:
             _stop(proc)
     wall = time.perf_counter() - t0
-    domains, metrics = {}, {}
+    domains, metrics, warnings = {}, {}, []
     for name, dom in case.domains.items():
         result = run.read_json(run.result_file(name))
         entry = {"solver": dom.solver, "ranks": dom.ranks}
         if result:
-            entry.update({k: result[k] for k in ("steps", "wall_s", "startup_s", "coupling_s") if k in result})
+            entry.update({k: result[k] for k in ("steps", "wall_s", "startup_s", "coupling_s", "cpu_s")
+                          if k in result})
+            warnings += [f"{name}: {w}" for w in result.get("warnings", [])]
             entry["metrics"] = result.get("metrics", {})
             for key, value in entry["metrics"].items():   # same-named metrics: the largest (errors) wins
                 metrics[key] = value if key not in metrics else max(metrics[key], value)
@@ -156,7 +158,9 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         value = metrics.get(key)
         checks[key] = {"value": value, "pass": value is not None and check.passes(value),
                        **{k: v for k, v in vars(check).items() if v not in (None, 0.0)}}
-    summary = {"case": case.name, "status": status, "wall_s": wall, "domains": domains, "metrics": metrics,
+    cpu = sum(d.get("cpu_s", 0.0) for d in domains.values())
+    summary = {"case": case.name, "status": status, "wall_s": wall, "cpu_s": cpu, "warnings": warnings,
+               "domains": domains, "metrics": metrics,
                "checks": checks, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
     run.write_json(run.summary_file, summary, indent=1, default=str)
     summary["out"] = str(run.path)

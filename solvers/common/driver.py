@@ -5,7 +5,8 @@
 `main(run, params_cls)` reads the resolved case the launcher wrote (a case.toml is refused with
 a message saying how to get a resolved one), builds this domain's `params_cls` and the samplers
 of its own interfaces, joins the domain's MPI communicator, opens its interfaces, calls
-`run(ctx)` and writes RUN/DOMAIN/result.json (steps, wall, start-up and coupling time, metrics).
+`run(ctx)` and writes RUN/DOMAIN/result.json (steps, wall, start-up and coupling time, the CPU
+seconds of all the domain's ranks, metrics, and the warnings the solver raised through `ctx.warn`).
 Any exception is logged to the domain's log and aborts the whole job, so no peer is left
 waiting; the rank first records RUN/DOMAIN/failed.rank<R>.txt so the launcher names the domain.
 """
@@ -39,6 +40,7 @@ class Context:
     t_launch: float = field(default_factory=time.time)   # wall clock when the job was launched
     t_started: float | None = None
     steps: int = 0
+    warnings: list = field(default_factory=list)   # messages for summary.json (rank 0's)
     _last_progress: float = 0.0
 
     @property
@@ -77,6 +79,12 @@ class Context:
         if self.case.domain(domain).solver != self.case.domain(self.domain).solver:
             return None
         return self.case.params(domain, type(self.params))
+
+    def warn(self, message: str) -> None:
+        """A problem the run survives but the user must see: logged, kept for result.json."""
+        self.log.warning("%s", message)
+        if message not in self.warnings:
+            self.warnings.append(message)
 
     def started(self) -> None:
         """Mark the end of start-up (imports, compilation, set-up): the first step begins now."""
@@ -138,11 +146,13 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     wall = time.time() - t_launch
     coupling = sum(u.coupling_seconds for u in unifaces.values())
     coupling = comm.allreduce(coupling, op=MPI.MAX)
+    cpu = comm.allreduce(time.process_time())       # the domain's core-seconds, all ranks
     if comm.rank == 0:
         ctx.progress(case.run.t_end, ctx.steps, force=True)
         result = {"solver": case.domains[args.domain].solver, "ranks": comm.size, "steps": ctx.steps,
                   "wall_s": wall, "startup_s": (ctx.t_started or time.time()) - t_launch,
-                  "coupling_s": coupling, "metrics": {k: _plain(v) for k, v in metrics.items()}}
+                  "coupling_s": coupling, "cpu_s": cpu, "metrics": {k: _plain(v) for k, v in metrics.items()},
+                  "warnings": ctx.warnings}
         RunDir.write_json(run_dir.result_file(args.domain), result, indent=1)
     log.info("domain %s done in %.2f s", args.domain, wall)
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
+
 from couplet.solvers.common.params import require
 
 
@@ -97,6 +99,23 @@ class Params:
                 f"must be > 0, got {self.snapshot_every}")
         require(self.checkpoint_every is None or self.checkpoint_every > 0, "checkpoint_every",
                 f"must be > 0, got {self.checkpoint_every}")
+
+    @property
+    def dt_safe(self) -> float:
+        """The longest step that keeps velocity-Verlet DPD within a few per cent of its kT.
+
+        The standard fluid (a = 25, gamma = 4.5, rc = m = kT = 1) runs 2.8% hot at dt = 0.04
+        (Groot & Warren 1997; LAMMPS gives kT = 1.028); the error grows with (omega dt)^2 of the
+        pair stiffness omega = sqrt(2 a / (m rc)), with gamma dt / m, and with the thermal step
+        sqrt(kT / m) dt / rc, so each is held at its value in the standard fluid at dt = 0.04."""
+        a = max([abs(self.a), abs(self.a_wall or 0.0)] + [abs(v) for r in (self.a_matrix or []) for v in r])
+        g = max([self.gamma, self.gamma_wall or 0.0] + [v for r in (self.gamma_matrix or []) for v in r])
+        limits = [0.04 * self.rc * np.sqrt(self.mass / self.kT)]
+        if a > 0:
+            limits.append(0.04 * np.sqrt(25.0 * self.mass * self.rc / a))
+        if g > 0:
+            limits.append(0.04 * 4.5 * self.mass / g)
+        return float(min(limits))
 
     @property
     def n_species(self) -> int:

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.output import SnapshotWriter, save_checkpoint
+from couplet.solvers.particles.health import TemperatureBand, check_motion
 
 from . import measure
 from .simulation import DPDSimulation
@@ -55,6 +56,7 @@ def run_dpd(params, run, out, comm=None, log=None, ctx=None) -> dict:
     every_ckpt = None if P.checkpoint_every is None else max(1, int(round(P.checkpoint_every / P.dt)))
     log.info("dpd: N = %d, box %s, grid %s, dt %g, %s, %d steps (%d equilibration)", sim.n_total, list(P.box),
              list(sim.dec.dims), P.dt, P.integrator, n_steps, n_equil)
+    health = Health(sim, m, n_equil, ctx.warn if ctx is not None else log.warning)
     if ctx is not None:
         ctx.started()
     setup_s = time.perf_counter() - t0
@@ -67,6 +69,8 @@ def run_dpd(params, run, out, comm=None, log=None, ctx=None) -> dict:
             steps_run += 1
         m.after_step()
         s = sim.step_count
+        if s % P.sample_every == 0:
+            health.check(s)
         if every_snap and s % every_snap == 0 and s < n_steps:
             _snapshot(sim, snaps)
         if every_ckpt and s % every_ckpt == 0:
@@ -82,6 +86,36 @@ def run_dpd(params, run, out, comm=None, log=None, ctx=None) -> dict:
     if rank0:
         log.info("dpd metrics: %s", {k: round(v, 6) if isinstance(v, float) else v for k, v in metrics.items()})
     return metrics if rank0 else {}
+
+
+KT_BAND = 0.05      # velocity-Verlet DPD at dt = 0.04 is legitimately 2.8% hot
+
+
+class Health:
+    """Every sampling interval: finite particle data and short steps (else StabilityError), and,
+    for a thermostatted fluid at rest or under Lees-Edwards shear, the measured kT within
+    KT_BAND of the target (else a warning)."""
+
+    def __init__(self, sim, m, n_equil: int, warn):
+        P = sim.params
+        self.sim, self.m, self.warn = sim, m, warn
+        self.fix = (f"domains.dpd.params.dt = {P.dt:g}: use at most {P.dt_safe:.3g} for a = {P.a:g},"
+                    f" gamma = {P.gamma:g}")
+        free = sim.walls is None and P.body_force == 0.0      # no imposed flow inflates the kT sample
+        self.kT = TemperatureBand(P.kT, KT_BAND, sim.n_total) if (free and P.gamma > 0) else None
+        self.seen = 0
+
+    def check(self, step: int) -> None:
+        sim = self.sim
+        p = sim.system.p
+        check_motion(p.x, p.v, p.f, p.n, sim.params.dt, sim.params.rc, step, self.fix,
+                     sim.dec.allmax)
+        series = self.m.series["kT"]
+        if self.kT is not None and len(series) > self.seen:
+            self.seen = len(series)
+            message = self.kT.add(series[-1], step, self.fix)
+            if message:
+                self.warn(message)
 
 
 def _snapshot(sim, snaps) -> None:

@@ -1,0 +1,75 @@
+"""Stability guards: every check of particles.health and of the solvers drives its failure here."""
+import logging
+
+import numpy as np
+import pytest
+
+from couplet.interface.case import RunConfig
+from couplet.solvers.dpd.config import Params
+from couplet.solvers.dpd.solver import run_dpd
+from couplet.solvers.particles.health import MAX_CELL_FRACTION, StabilityError, TemperatureBand, check_motion
+
+
+def _particles(n=50, seed=0):
+    g = np.random.default_rng(seed)
+    return g.random((n, 3)), g.normal(size=(n, 3)), g.normal(size=(n, 3))
+
+
+@pytest.mark.parametrize("array", [0, 1, 2])
+def test_non_finite_particle_data_stops_the_run(array):
+    data = list(_particles())
+    data[array][7, 1] = np.nan if array != 2 else np.inf
+    with pytest.raises(StabilityError, match="non-finite .* at step 12: .*use dt = 0.01"):
+        check_motion(*data, 50, 0.01, 1.0, 12, "use dt = 0.01")
+
+
+def test_a_step_longer_than_a_fraction_of_a_cell_stops_the_run():
+    x, v, f = _particles()
+    v[3] = (30.0, 0.0, 0.0)
+    dt_ok = 0.99 * MAX_CELL_FRACTION / 30.0
+    assert check_motion(x, v, f, 50, dt_ok, 1.0, 5, "fix") == pytest.approx(30.0 * dt_ok)
+    with pytest.raises(StabilityError, match="moved 0.6 in one step at step 5"):
+        check_motion(x, v, f, 50, 0.02, 1.0, 5, "fix")
+    assert check_motion(x, v, f, 3, 0.02, 1.0, 5, "fix") < 0.5      # only rows [0, n) count
+
+
+def test_temperature_band_warns_once_after_the_relaxation_window():
+    band = TemperatureBand(1.0, 0.05, 1e9, window=4)
+    assert band.limit == pytest.approx(0.05, abs=1e-4)
+    assert all(band.add(2.0, s, "fix") is None for s in range(4))       # the relaxation is not judged
+    assert all(band.add(1.04, s, "fix") is None for s in range(4, 8))
+    msg = [band.add(1.2, s, "lower dt") for s in range(8, 20)]
+    assert sum(m is not None for m in msg) == 1
+    warning = next(m for m in msg if m)
+    assert "+" in warning and "5% band" in warning and "lower dt" in warning
+
+
+def test_dpd_time_step_limit_is_the_standard_step_for_the_standard_fluid():
+    assert Params().dt_safe == pytest.approx(0.04, rel=0.01)
+    assert Params(gamma=9.0).dt_safe == pytest.approx(0.02, rel=0.01)
+    assert Params(a=100.0).dt_safe == pytest.approx(0.02, rel=0.01)
+    assert Params(a_matrix=[[25.0]], gamma_wall=18.0).dt_safe == pytest.approx(0.01, rel=0.01)
+
+
+def test_dpd_at_three_times_the_safe_step_stops_naming_dt(tmp_path):
+    P = Params(box=(5.0, 5.0, 5.0), dt=0.12, plots=False, rdf_samples=0)
+    with pytest.raises(StabilityError, match=r"at step 10.*domains\.dpd\.params\.dt = 0\.12: use at most 0\.04"):
+        run_dpd(P, RunConfig(t_end=4.8, t_equil=0.0, seed=1), out=tmp_path)
+
+
+def test_dpd_running_hot_warns_naming_dt(tmp_path, caplog):
+    """dt = 0.08: steps short enough for the cells, but kT 10-15% above the thermostat's."""
+    P = Params(box=(6.0, 6.0, 6.0), dt=0.08, plots=False, rdf_samples=0)
+    with caplog.at_level(logging.WARNING):
+        m = run_dpd(P, RunConfig(t_end=20.0, t_equil=0.0, seed=2), out=tmp_path)
+    assert m["kT"] > 1.1
+    warned = [r.getMessage() for r in caplog.records if "band" in r.getMessage()]
+    assert len(warned) == 1 and "domains.dpd.params.dt = 0.08: use at most 0.04" in warned[0]
+
+
+def test_dpd_at_the_standard_step_runs_without_a_warning(tmp_path, caplog):
+    P = Params(box=(6.0, 6.0, 6.0), plots=False, rdf_samples=0)
+    with caplog.at_level(logging.WARNING):
+        m = run_dpd(P, RunConfig(t_end=12.0, t_equil=0.0, seed=2), out=tmp_path)
+    assert abs(m["kT"] - 1.028) < 0.03
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
