@@ -70,6 +70,6 @@ def test_dpd_running_hot_warns_naming_dt(tmp_path, caplog):
 def test_dpd_at_the_standard_step_runs_without_a_warning(tmp_path, caplog):
     P = Params(box=(6.0, 6.0, 6.0), plots=False, rdf_samples=0)
     with caplog.at_level(logging.WARNING):
-        m = run_dpd(P, RunConfig(t_end=12.0, t_equil=0.0, seed=2), out=tmp_path)
+        m = run_dpd(P, RunConfig(t_end=16.0, t_equil=4.0, seed=2), out=tmp_path)
     assert abs(m["kT"] - 1.028) < 0.03
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
