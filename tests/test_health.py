@@ -73,3 +73,77 @@ def test_dpd_at_the_standard_step_runs_without_a_warning(tmp_path, caplog):
         m = run_dpd(P, RunConfig(t_end=16.0, t_equil=4.0, seed=2), out=tmp_path)
     assert abs(m["kT"] - 1.028) < 0.03
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+class _FakeSPH:
+    """The parts of an SPH system the health check reads: 10 fluid rows, number density d."""
+
+    def __init__(self, rho_over_rho0, vmax=1.0):
+        from types import SimpleNamespace
+
+        n = 10
+        v = np.zeros((n, 3))
+        v[0, 0] = vmax
+        self.p = SimpleNamespace(n=n, v=v)
+        self.fluid = SimpleNamespace(c=10.0, rho0=2.0, mass=0.5)
+        self.d = np.full(n, 4.0)                     # rho = mass d = rho0
+        self.d[3] *= rho_over_rho0
+        self.decomp = SimpleNamespace(allmax=float)
+        self.t, self.dt, self.step_count = 0.5, 1e-3, 500
+
+    def fluid_rows(self, mode=None):
+        return np.arange(self.p.n)
+
+
+class _Ctx:
+    def __init__(self):
+        self.warnings = []
+
+    def warn(self, message):
+        self.warnings.append(message)
+
+
+def test_sph_density_guard_warns_then_stops_naming_c():
+    from couplet.solvers.sph.solver import DENSITY_STOP, DENSITY_WARN, _check_health
+
+    ctx, warned = _Ctx(), set()
+    _check_health(_FakeSPH(1.0 + 0.5 * DENSITY_WARN), ctx, "case: domains.sph", warned)
+    assert ctx.warnings == []
+    for _ in range(2):       # once per run
+        _check_health(_FakeSPH(1.0 + 2 * DENSITY_WARN), ctx, "case: domains.sph", warned)
+    assert len(ctx.warnings) == 1 and "6% off rho0 = 2 at step 500" in ctx.warnings[0]
+    assert "raise c (now 10) to about 24.5" in ctx.warnings[0]
+    with pytest.raises(StabilityError, match=r"30% off rho0.*raise c \(now 10\) to about 54.8"):
+        _check_health(_FakeSPH(1.0 - 1.5 * DENSITY_STOP), ctx, "case: domains.sph", warned)
+
+
+def test_sph_velocity_guard_stops_a_run_past_the_time_step_limit(tmp_path):
+    from couplet.solvers.common.twin import run_inprocess
+
+    with pytest.raises(StabilityError, match=r"velocities blew up at step \d+ .*reduce dt \(now 0.0004\)"):
+        run_inprocess("sph-couette-transient-single", tmp_path,
+                      ["domains.sph.params.dt=4e-4", "domains.sph.params.check_dt=false", "run.t_end=0.04",
+                       "problem.times=[0.04]"])
+
+
+def test_summary_carries_the_warnings_and_the_cpu_seconds(tmp_path):
+    from couplet.interface.launch import run_case
+
+    s = run_case("dpd-equilibrium", out=tmp_path, quiet=True, overrides=[
+        "domains.dpd.params.box=[6.0, 6.0, 6.0]", "domains.dpd.params.dt=0.08", "domains.dpd.params.rdf_samples=0",
+        "domains.dpd.params.plots=false", "run.t_end=20.0", "run.t_equil=0.0"])
+    assert s["status"] == "ok", s["error"]
+    assert len(s["warnings"]) == 1 and s["warnings"][0].startswith("dpd: kT = ")
+    assert "use at most 0.04" in s["warnings"][0]
+    assert 0 < s["domains"]["dpd"]["cpu_s"] == s["cpu_s"]
+
+
+def test_md_step_too_long_for_the_cells_stops_naming_dt(tmp_path):
+    from couplet.interface.launch import run_case
+
+    s = run_case("lj-fluid", out=tmp_path, quiet=True, overrides=[
+        "run.t_end=3.0", "run.t_equil=1.0", "domains.md.params.box=[8.0, 8.0, 8.0]", "domains.md.params.dt=0.03",
+        "domains.md.params.drift_steps=20"])
+    assert s["status"] == "failed"
+    assert "StabilityError: a particle moved" in s["error"]
+    assert "domains.md.params.dt = 0.03: use at most 0.005" in s["error"]

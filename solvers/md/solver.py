@@ -19,6 +19,7 @@ import numpy as np
 from couplet.interface.errors import ConfigError
 from couplet.solvers.particles.analysis import RDF, Profiles, block_average
 from couplet.solvers.common.output import SnapshotWriter, write_fields
+from couplet.solvers.particles.health import TemperatureBand, check_motion
 
 from .observables import ChainStats, drift_per_1000
 from .simulation import Simulation
@@ -40,8 +41,17 @@ def run(ctx) -> dict:
     ctx.started()
     sim.pushoff()
     sim.step, sim.t = 0, 0.0
+    fix = (f"domains.{ctx.domain}.params.dt = {dt:g}: use at most {0.005 * p.sigma / np.sqrt(p.epsilon):.3g}"
+           " (the Lennard-Jones standard step 0.005 sigma sqrt(m / epsilon))")
+
+    def watch(s):            # every sampling interval: finite data, steps short against the cells
+        if s.step % p.sample_every == 0:
+            q = s.md.p
+            check_motion(q.x, q.v, q.f, q.n, dt, p.reach, s.step, fix, s.md.dec.allmax)
+        ctx.progress(s.t, s.step)
+
     equil_kind = "langevin" if p.thermostat == "none" else p.thermostat
-    sim.integrate(n_equil, equil_kind, dt, on_step=lambda s: ctx.progress(s.t, s.step), energy_every=n_equil + 1)
+    sim.integrate(n_equil, equil_kind, dt, on_step=watch, energy_every=n_equil + 1)
     if p.thermostat == "none":
         _rescale(sim)
     n_nve = n_prod if p.thermostat == "none" else min(p.drift_steps, n_prod)
@@ -49,17 +59,22 @@ def run(ctx) -> dict:
     rec = Recorder(sim, p, root)
     snaps = SnapshotWriter(ctx.out) if root else None
     next_snap = [t_equil if p.snapshot_every else np.inf]
+    band = TemperatureBand(p.T, 0.05, sim.n)        # thermostatted samples only
 
     def on_step(s):
         kind = p.thermostat if s.step <= n_equil + n_prod - n_nve else "none"
         if s.step % p.sample_every == 0:
             rec.thermo(s, kind)
+            if kind != "none":
+                warning = band.add(rec.series["kT"][-1], s.step, fix)
+                if warning:
+                    ctx.warn(warning)
         if s.step % p.structure_every == 0:
             rec.structure(s)
         if s.t >= next_snap[0] - 1e-9 * dt:
             _snapshot(s, snaps)
             next_snap[0] += p.snapshot_every
-        ctx.progress(s.t, s.step)
+        watch(s)
 
     w0 = time.perf_counter()
     every = int(np.gcd(p.sample_every, p.structure_every))

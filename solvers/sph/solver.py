@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from couplet.interface.errors import ConfigError
+from couplet.solvers.particles.health import StabilityError
 
 from . import analytic, checkpoint, output
 from .build import build
@@ -118,6 +119,7 @@ def run(ctx) -> dict:
         rec.sample(0)
     else:
         ctx.log.info("restarted from %s at step %d (t = %.6g)", p.restart, first, sysm.t)
+    warned = set()
     for n in range(first + 1, total + 1):
         sysm.step()
         if coupler is not None and n % per == 0 and n < total:
@@ -127,20 +129,38 @@ def run(ctx) -> dict:
             checkpoint.save(Path(ctx.out) / "checkpoint.h5", sysm, rec, ctx.run.seed)
         ctx.progress(sysm.t, n)
         if n % 50 == 0:
-            _check_finite(sysm, ctx, where)
-    _check_finite(sysm, ctx, where)
+            _check_health(sysm, ctx, where, warned)
+    _check_health(sysm, ctx, where, warned)
     return rec.finish()
 
 
-def _check_finite(sysm, ctx, where):
+DENSITY_WARN = 0.03     # weakly compressible SPH assumes |rho / rho0 - 1| ~ (u / c)^2 of about 1%
+DENSITY_STOP = 0.2
+
+
+def _check_health(sysm, ctx, where, warned: set):
+    """Velocities finite and below 2 c, fluid densities within DENSITY_STOP of rho0 (else
+    StabilityError); a warning (once) beyond DENSITY_WARN."""
     n = sysm.p.n
     vmax = float(np.abs(sysm.p.v[:n]).max()) if n else 0.0
     vmax = sysm.decomp.allmax(vmax if np.isfinite(vmax) else np.inf)
     fl = sysm.fluid
     if not np.isfinite(vmax) or vmax > 2.0 * fl.c:
-        raise FloatingPointError(
-            f"{where}: the particle velocities blew up at t = {sysm.t:g} (max |v| = {vmax:g} against the"
+        raise StabilityError(
+            f"{where}: the particle velocities blew up at step {sysm.step_count} (t = {sysm.t:g}; max |v| = {vmax:g} against the"
             f" sound speed c = {fl.c:g}); reduce dt (now {sysm.dt:g}) or dt_comm, or raise c")
+    rows = sysm.fluid_rows(FLUID)          # not the buffer rows a coupled domain imposes
+    dev = float(np.abs(fl.mass * sysm.d[rows] / fl.rho0 - 1.0).max()) if len(rows) else 0.0   # d: number density
+    dev = sysm.decomp.allmax(dev if np.isfinite(dev) else np.inf)
+    safe_c = fl.c * np.sqrt(dev / 0.01) if np.isfinite(dev) else np.inf
+    text = (f"{where}: the fluid density is {100 * dev:.3g}% off rho0 = {fl.rho0:g} at step {sysm.step_count}"
+            f" (t = {sysm.t:g}); the weakly compressible model needs about 1%: raise c (now {fl.c:g}) to"
+            f" about {safe_c:.3g}")
+    if not dev <= DENSITY_STOP:
+        raise StabilityError(text)
+    if dev > DENSITY_WARN and "density" not in warned:
+        warned.add("density")
+        ctx.warn(text)
 
 
 class Recorder:
