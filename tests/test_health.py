@@ -147,3 +147,26 @@ def test_md_step_too_long_for_the_cells_stops_naming_dt(tmp_path):
     assert s["status"] == "failed"
     assert "StabilityError: a particle moved" in s["error"]
     assert "domains.md.params.dt = 0.03: use at most 0.005" in s["error"]
+
+
+def test_explicit_heat_refuses_a_step_above_its_diffusion_limit():
+    from couplet.interface.case import load_case
+    from couplet.interface.errors import ConfigError
+
+    load_case("heat-1d-split", ["domains.left.params.dt=0.0001"])        # below the limit: accepted
+    with pytest.raises(ConfigError, match=r"domains\.left\.params\.dt: 0.0002 is above the explicit diffusion"
+                                          r" limit dx\^2 / \(2 D\) = 0\.00012207.*use dt <= 9\.76563e-05"):
+        load_case("heat-1d-split", ["domains.left.params.dt=0.0002"])
+
+
+def test_explicit_channel_and_cavity_refuse_a_step_above_their_limits():
+    """Checked at validation (the case loader names the file and the key around these messages)."""
+    from couplet.solvers.fdm.config import CavityParams, ChannelParams
+
+    ChannelParams(ny=20, L=1.0, nu=1.0, scheme="explicit", dt=1.25e-3)
+    with pytest.raises(ValueError, match=r"dt: 0.002 is above the explicit diffusion limit h\^2 / \(2 nu\) = 0.00125"):
+        ChannelParams(ny=20, L=1.0, nu=1.0, scheme="explicit", dt=2e-3)
+    ChannelParams(ny=20, L=1.0, nu=1.0, scheme="cn", dt=2e-3)          # implicit: any step
+    CavityParams(n=32, lid=1.0, dt=0.03)
+    with pytest.raises(ValueError, match=r"dt: 0.04 is above the advective CFL limit h / U = 0.03125"):
+        CavityParams(n=32, lid=1.0, dt=0.04)

@@ -26,6 +26,11 @@ class ChannelParams:
         require(self.ny >= 2, "ny", f"must be >= 2, got {self.ny}")
         require(self.L > 0 and self.nu > 0, "nu", f"L and nu must be > 0, got L = {self.L}, nu = {self.nu}")
         require(self.dt is None or self.dt > 0, "dt", f"must be > 0, got {self.dt}")
+        if self.scheme == "explicit" and self.dt is not None:
+            limit = 0.5 * (self.L / self.ny) ** 2 / self.nu
+            require(self.dt <= limit * (1 + 1e-12), "dt", f"{self.dt:g} is above the explicit diffusion limit"
+                    f" h^2 / (2 nu) = {limit:.6g} (h = L / ny): the scheme is unstable there; use dt <= {limit:.6g}"
+                    " or scheme = 'cn'")
         require(self.probe is None or 0 <= self.probe <= self.L, "probe", f"must lie in [0, L], got {self.probe}")
 
 
@@ -49,6 +54,11 @@ class CavityParams:
         require(self.L > 0 and self.nu > 0, "nu", f"L and nu must be > 0, got L = {self.L}, nu = {self.nu}")
         require(0 < self.cfl <= 1, "cfl", f"must be in (0, 1], got {self.cfl}")
         require(self.dt is None or self.dt > 0, "dt", f"must be > 0, got {self.dt}")
+        if self.dt is not None:        # explicit advection: CFL dt U / h <= 1 with U = max(|lid|, 1)
+            limit = (self.L / self.n) / max(abs(self.lid), 1.0)
+            require(self.dt <= limit * (1 + 1e-12), "dt", f"{self.dt:g} is above the advective CFL limit"
+                    f" h / U = {limit:.6g} (h = L / n, U = max(|lid|, 1)): the explicit advection is unstable"
+                    f" there; use dt <= {0.5 * limit:.6g} (cfl = 0.5)")
         require(self.steady_tol >= 0, "steady_tol", f"must be >= 0, got {self.steady_tol}")
         sides = ("bottom", "top", "left", "right")
         bad = [s for s in self.coupled if s not in sides]
@@ -119,6 +129,11 @@ class Params:
         require(self.scheme == "implicit" or self.cfl <= 0.5, "cfl",
                 f"explicit diffusion is unstable for cfl > 0.5, got {self.cfl}")
         require(self.dt is None or self.dt > 0, "dt", f"must be > 0, got {self.dt}")
+        if self.scheme == "explicit" and self.dt is not None:
+            limit = 0.5 * self.dx ** 2 / self.D
+            require(self.dt <= limit * (1 + 1e-12), "dt", f"{self.dt:g} is above the explicit diffusion limit"
+                    f" dx^2 / (2 D) = {limit:.6g}: the scheme is unstable there; use dt <= {0.8 * limit:.6g}"
+                    " (cfl = 0.4) or scheme = 'implicit'")
 
     @property
     def dx(self) -> float:
