@@ -23,6 +23,12 @@ spent in the particle exchange (the ghost forces sent back included) and waiting
 efficiency: one rank's CPU seconds per step over twice the busier rank's, polling excluded. LAMMPS
 (the `lammps` package from PyPI) runs when it is importable; otherwise its rows are skipped. Prints
 a table and writes JSON.
+
+Beside each one-rank kernel figure it prints the end-to-end figure of the same system: `couplet run
+cases/dpd-equilibrium` at that box and dt (t_equil = 0, `--e2e-steps` steps, the case's own
+measurements and output), its `particle_steps_per_s` from result.json (the whole stepping phase:
+sampling, g(r), profiles, progress output included; start-up and the final files excluded) and
+the domain's CPU seconds. `--no-end-to-end` skips it.
 """
 from __future__ import annotations
 
@@ -184,6 +190,24 @@ _dpd_pair_constant_xi = None
 
 
 # ---------------------------------------------------------------- LAMMPS
+def end_to_end(n, dt, steps):
+    """`couplet run cases/dpd-equilibrium` of the same system: result.json's figures."""
+    import tempfile
+
+    from couplet.interface.launch import run_case
+
+    L = (n / 3.0) ** (1.0 / 3.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        s = run_case("dpd-equilibrium", out=tmp, quiet=True, overrides=[
+            f"domains.dpd.params.box=[{L!r}, {L!r}, {L!r}]", f"domains.dpd.params.dt={dt!r}",
+            "run.t_equil=0", f"run.t_end={steps * dt!r}"])
+    if s["status"] != "ok":
+        raise RuntimeError(f"couplet run failed: {s['error']}")
+    dom = s["domains"]["dpd"]
+    return {"throughput": dom["metrics"]["particle_steps_per_s"], "steps": dom["steps"], "wall_s": dom["wall_s"],
+            "cpu_s": dom["cpu_s"], "warnings": s["warnings"]}
+
+
 def lammps_available() -> bool:
     try:
         _preload_mpi()
@@ -285,6 +309,8 @@ def dpd_main(argv=None):
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="fewer, shorter repetitions")
     ap.add_argument("--no-lammps", action="store_true")
+    ap.add_argument("--no-end-to-end", action="store_true", help="skip the `couplet run` figures")
+    ap.add_argument("--e2e-steps", type=int, default=400, help="steps of each `couplet run` (default 400)")
     ap.add_argument("--out", default="runs/bench_particles.json")
     ap.add_argument("--worker", nargs=5, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -312,6 +338,8 @@ def dpd_main(argv=None):
                     st = steps_for(n, "lammps")
                     res = lammps_run(n, dt, st, reps) if r == 1 else two_ranks("lammps", n, dt, st, reps)
                     entry[f"lammps_{r}"] = res
+            if not args.no_end_to_end:
+                entry["couplet_run"] = end_to_end(n, dt, args.e2e_steps)
             rows.append(entry)
             _print_row(entry, args.ranks, have_lammps)
     # random-number share, largest size, dt = 0.04, one rank
@@ -342,6 +370,11 @@ def _print_row(entry, ranks, have_lammps):
         if have_lammps:
             lmp = entry[f"lammps_{r}"]
             parts.append(f"LAMMPS {lmp['throughput'] / 1e6:5.2f}e6 (x{c['throughput'] / lmp['throughput']:.2f})")
+    if "couplet_run" in entry:
+        e2e = entry["couplet_run"]
+        vs = f" (x{e2e['throughput'] / entry['lammps_1']['throughput']:.2f} LAMMPS)" if "lammps_1" in entry else ""
+        parts.append(f"couplet run {e2e['throughput'] / 1e6:5.2f}e6{vs}, {e2e['cpu_s']:.1f} CPU-s"
+                     f" for {e2e['steps']} steps")
     print("  ".join(parts), flush=True)
 
 
@@ -351,6 +384,10 @@ def _summary(rows, ranks, have_lammps):
         key = f"N{e['n']}_dt{e['dt']}"
         c1 = e.get("couplet_1", {}).get("throughput")
         rec = {"couplet_1": c1}
+        if "couplet_run" in e:
+            rec["couplet_run"] = e["couplet_run"]["throughput"]
+            if have_lammps and "lammps_1" in e:
+                rec["couplet_run_vs_lammps_1"] = rec["couplet_run"] / e["lammps_1"]["throughput"]
         if 2 in ranks and c1:
             two = e["couplet_2"]
             rec.update(couplet_2=two["throughput"], efficiency_2=two["efficiency"],
@@ -370,6 +407,10 @@ def _summary(rows, ranks, have_lammps):
             text += f"  vs LAMMPS: 1 rank x{rec['vs_lammps_1']:.2f}"
             if "vs_lammps_2" in rec:
                 text += f", 2 ranks x{rec['vs_lammps_2']:.2f}"
+        if "couplet_run" in rec:
+            text += f"  couplet run (end to end) {rec['couplet_run'] / 1e6:6.2f}e6"
+            if "couplet_run_vs_lammps_1" in rec:
+                text += f" x{rec['couplet_run_vs_lammps_1']:.2f} LAMMPS"
         lines.append(text)
     return {"cases": out, "lines": lines}
 

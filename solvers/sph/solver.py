@@ -120,6 +120,7 @@ def run(ctx) -> dict:
     else:
         ctx.log.info("restarted from %s at step %d (t = %.6g)", p.restart, first, sysm.t)
     warned = set()
+    t_loop = time.perf_counter()
     for n in range(first + 1, total + 1):
         sysm.step()
         if coupler is not None and n % per == 0 and n < total:
@@ -131,7 +132,12 @@ def run(ctx) -> dict:
         if n % 50 == 0:
             _check_health(sysm, ctx, where, warned)
     _check_health(sysm, ctx, where, warned)
-    return rec.finish()
+    loop_s = time.perf_counter() - t_loop
+    metrics = rec.finish()
+    steps = total - first           # the whole stepping phase: measurements, output, coupling included
+    per_step = metrics[f"particle_steps_{ctx.domain}"] / max(total, 1)
+    metrics["particle_steps_per_s"] = per_step * steps / loop_s if loop_s > 0 and steps else float("nan")
+    return metrics
 
 
 DENSITY_WARN = 0.03     # weakly compressible SPH assumes |rho / rho0 - 1| ~ (u / c)^2 of about 1%
