@@ -189,7 +189,7 @@ def _make_constant_pair():
 _dpd_pair_constant_xi = None
 
 
-# ---------------------------------------------------------------- LAMMPS
+# ---------------------------------------------------------------- couplet run, end to end
 def end_to_end(n, dt, steps):
     """`couplet run cases/dpd-equilibrium` of the same system: result.json's figures."""
     import tempfile
@@ -208,6 +208,7 @@ def end_to_end(n, dt, steps):
             "cpu_s": dom["cpu_s"], "warnings": s["warnings"]}
 
 
+# ---------------------------------------------------------------- LAMMPS
 def lammps_available() -> bool:
     try:
         _preload_mpi()

@@ -98,7 +98,7 @@ def _rdf_pair_counts(x, box, rmax, edges, hist):
     nb = len(edges) - 1
     inv_w = nb / (edges[nb] - edges[0])
     r2_cut = (rmax * (1.0 + 1e-12)) ** 2       # a safe first test; the exact one is on r
-    r2 = np.empty(n)
+    r2 = np.empty(n + 1)                        # the candidates of one strip (one spare row)
     for cx in range(nc[0]):
         for cy in range(nc[1]):
             for cz in range(nc[2]):
@@ -138,12 +138,15 @@ def _rdf_pair_counts(x, box, rmax, edges, hist):
                             jb, je = start[col + lo], start[col + hi + 1]
                             for i in range(start[home], start[home + 1]):
                                 j0 = i + 1 if (own_column and run == 1) else jb
+                                m = 0           # branch-free compaction of the candidates within rmax
                                 if gridded:
                                     for j in range(j0, je):
                                         dx = px[i] - px[j] - sx
                                         dy = py[i] - py[j] - sy
                                         dz = pz[i] - pz[j] - sz
-                                        r2[j] = dx * dx + dy * dy + dz * dz
+                                        d2 = dx * dx + dy * dy + dz * dz
+                                        r2[m] = d2
+                                        m += d2 <= r2_cut
                                 else:
                                     for j in range(j0, je):
                                         dx = px[i] - px[j]
@@ -152,11 +155,11 @@ def _rdf_pair_counts(x, box, rmax, edges, hist):
                                         dx = dx - sx if reach[0] else dx - box[0] * np.rint(dx / box[0])
                                         dy = dy - sy if reach[1] else dy - box[1] * np.rint(dy / box[1])
                                         dz = dz - sz if reach[2] else dz - box[2] * np.rint(dz / box[2])
-                                        r2[j] = dx * dx + dy * dy + dz * dz
-                                for j in range(j0, je):
-                                    if r2[j] > r2_cut:
-                                        continue
-                                    r = np.sqrt(r2[j])
+                                        d2 = dx * dx + dy * dy + dz * dz
+                                        r2[m] = d2
+                                        m += d2 <= r2_cut
+                                for q in range(m):
+                                    r = np.sqrt(r2[q])
                                     if r > rmax or r < edges[0] or r > edges[nb]:
                                         continue
                                     k = min(int((r - edges[0]) * inv_w), nb - 1)
