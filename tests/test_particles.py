@@ -268,6 +268,49 @@ def test_rdf_of_an_ideal_gas_is_one():
     assert np.allclose(rdf.g[5:], 1.0, atol=0.05)
 
 
+def _rdf_brute_force(x, box, edges):
+    """Every pair i < j, minimum image by numpy.round, numpy.histogram: the reference counts."""
+    box = np.asarray(box, float)
+    rmax = min(edges[-1], 0.5 * box.min() - 1e-9)
+    x = np.mod(x, box)
+    i, j = np.triu_indices(len(x), 1)
+    d = x[i] - x[j]
+    d -= box * np.round(d / box)
+    r = np.sqrt((d ** 2).sum(1))
+    return 2.0 * np.histogram(r[r <= rmax], edges)[0]
+
+
+@pytest.mark.parametrize("n, box, rmax, bins", [
+    (1500, (10.0, 11.0, 12.0), 2.0, 40),     # every axis gridded (strip shifts)
+    (600, (7.0, 8.0, 9.0), 3.0, 30),         # x too short for 5 cells: rint on that axis
+    (300, (4.0, 5.0, 6.0), 3.0, 25),         # rmax cut to half the shortest side
+])
+def test_rdf_counts_equal_the_brute_force_pairs(n, box, rmax, bins):
+    g = np.random.default_rng(n)
+    x = g.random((n, 3)) * box * 1.2 - 0.1 * np.asarray(box)      # some outside the box: wrapped
+    x[:20] = np.floor(x[:20] * 4) / 4                           # exact ties on bin edges and cell faces
+    rdf = analysis.RDF(rmax, bins)
+    rdf.add(x, box)
+    np.testing.assert_array_equal(rdf.counts, _rdf_brute_force(x, box, rdf.edges))
+
+
+def test_profile_sums_equal_the_bincount_reference():
+    g = np.random.default_rng(5)
+    x, v, w = g.random((3000, 3)) * 10.0, g.normal(size=(3000, 3)), g.normal(size=(3000, 6))
+    prof = analysis.Profiles(1, 8.0, 16, 100.0, 1.0, lo=1.0)
+    prof.add(x, v, w)
+    prof.add(x, v)                                           # no virial: its rows stay as they were
+    k = np.floor((x[:, 1] - 1.0) / 8.0 * 16).astype(np.int64)
+    keep = (k >= 0) & (k < 16)
+    k, v, w = k[keep], v[keep], w[keep]
+    ref = [np.bincount(k, minlength=16)] + [np.bincount(k, v[:, d], minlength=16) for d in range(3)]
+    ref += [np.bincount(k, v[:, a] * v[:, b], minlength=16) for a, b in analysis.Profiles.PAIRS]
+    np.testing.assert_array_equal(prof.sums[:10], 2 * np.array(ref, float))
+    vir = [np.bincount(k, w[:, c], minlength=16) for c in range(6)]
+    np.testing.assert_array_equal(prof.sums[10:], np.array(vir))
+    assert prof.samples == 2
+
+
 def test_processor_grid_rejects_bricks_thinner_than_two_cutoffs():
     assert choose_grid(2, (10.0, 10.0, 20.0), 1.0) == (1, 1, 2)
     assert choose_grid(4, (10.0, 10.0, 10.0), 1.0, lees_edwards=True)[0] == 1
