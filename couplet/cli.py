@@ -82,7 +82,7 @@ def _report(summary: dict) -> None:
         print(f"warning: {warning}", file=sys.stderr)
     for key, value in summary["metrics"].items():
         check = summary["checks"].get(key)
-        mark = "" if check is None else ("  [pass]" if check["pass"] else "  [FAIL]")
+        mark = "" if check is None else {True: "  [pass]", False: "  [FAIL]"}.get(check["pass"], "  [n/a: overridden]")
         print(f"  {key} = {json.dumps(value)}{mark}")
 
 

@@ -126,3 +126,24 @@ def test_mesh_refinement_reaches_every_fem_domain():
         assert (m2.nx, m2.ny) == (4 * m0.nx, 4 * m0.ny) and m2.refine == 0   # recorded as the cells used
     with pytest.raises(ConfigError, match=r"refine: must be >= 0"):
         load_case("schwarz-poisson-2d", ["mesh.refine=-1"])
+
+
+def test_a_check_does_not_judge_a_run_that_overrides_what_its_reference_holds_for():
+    from couplet.interface.case import MetricCheck
+
+    check = MetricCheck(value=1.028, atol=0.006, holds_for=["domains.dpd.params.dt", "domains.dpd.params.a_matrix"])
+    assert check.overridden_by(["run.t_end=4", "domains.dpd.params.box=[6.0, 6.0, 6.0]"]) is None
+    assert check.overridden_by(["run.t_end=4", "domains.dpd.params.dt=0.02"]) == "domains.dpd.params.dt=0.02"
+    assert check.overridden_by(["domains.dpd.params={dt = 0.02}"]) == "domains.dpd.params={dt = 0.02}"   # above
+    assert check.overridden_by(["domains.dpd.params.a_matrix.0=1"]) is not None                        # inside
+    assert check.overridden_by(["domains.dpd.params.dtx=1"]) is None
+    case = load_case("dpd-equilibrium", ["domains.dpd.params.gamma=9.0"])
+    assert case.metrics["kT"].overridden_by(case.overrides) == "domains.dpd.params.gamma=9.0"
+    assert case.metrics["momentum_max"].overridden_by(case.overrides) is None
+
+
+def test_holds_for_must_name_keys_of_the_case(tmp_path):
+    case = tmp_path / "case.toml"
+    case.write_text(BASE + '\n[metrics.max_error]\nmax = 1.0\nholds_for = ["domains.left.params.DD"]\n')
+    with pytest.raises(ConfigError, match=r"metrics\.max_error\.holds_for: 'domains\.left\.params\.DD' is not a key"):
+        load_case(case)

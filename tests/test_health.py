@@ -136,6 +136,10 @@ def test_summary_carries_the_warnings_and_the_cpu_seconds(tmp_path):
     assert len(s["warnings"]) == 1 and s["warnings"][0].startswith("dpd: kT = ")
     assert "use at most 0.04" in s["warnings"][0]
     assert 0 < s["domains"]["dpd"]["cpu_s"] == s["cpu_s"]
+    # the LAMMPS reference holds for dt = 0.04: not a fail, not a pass; momentum is still judged
+    assert s["checks"]["kT"]["pass"] is None and s["checks"]["pressure"]["pass"] is None
+    assert s["checks"]["kT"]["note"] == "not applicable to the overridden run (--set domains.dpd.params.dt=0.08)"
+    assert s["checks"]["momentum_max"]["pass"] is True
 
 
 def test_md_step_too_long_for_the_cells_stops_naming_dt(tmp_path):

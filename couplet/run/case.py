@@ -54,13 +54,27 @@ class DomainConfig:
 
 @dataclass
 class MetricCheck:
-    """A tolerance a metric must meet: max, min, or value within rtol/atol."""
+    """A tolerance a metric must meet: max, min, or value within rtol/atol.
+
+    holds_for: the config keys (dotted, e.g. "domains.dpd.params.dt") at whose case values the
+    reference holds; a run that overrides one of them (or a key inside or above it) cannot be
+    judged by it (`overridden_by`)."""
 
     max: float | None = None
     min: float | None = None
     value: float | None = None
     rtol: float = 0.0
     atol: float = 0.0
+    holds_for: list[str] = field(default_factory=list)
+
+    def overridden_by(self, overrides: list[str]) -> str | None:
+        """The first --set KEY=VALUE among `overrides` that changes a key the reference holds for."""
+        for text in overrides:
+            key = text.partition("=")[0].strip()
+            for held in self.holds_for:
+                if key == held or key.startswith(held + ".") or held.startswith(key + "."):
+                    return text
+        return None
 
     def passes(self, x: float) -> bool:
         ok = True
@@ -84,6 +98,7 @@ class Case:
     raw: dict                                    # the config as loaded, overrides applied
     dir: Path = Path(".")                        # the case directory (scripts and data beside case.toml)
     tables: dict[str, Any] = field(default_factory=dict)   # case-wide [problem], [coupling], [mesh] (merged into domains)
+    overrides: list[str] = field(default_factory=list)     # the --set KEY=VALUE texts applied
 
     def interfaces_of(self, domain: str) -> dict[str, InterfaceConfig]:
         return {n: i for n, i in self.interfaces.items() if domain in i.domains}
@@ -170,7 +185,25 @@ def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = Non
                   for n, t in raw.get("interfaces", {}).items()}
     metrics = {n: parse(MetricCheck, t, top.key("metrics").key(n)) for n, t in raw.get("metrics", {}).items()}
     tables = {k: raw[k] for k in CASE_TABLES if k in raw}
-    return Case(name, file, run, domains, interfaces, metrics, raw, case_dir, tables)
+    case = Case(name, file, run, domains, interfaces, metrics, raw, case_dir, tables, list(overrides or []))
+    _check_holds_for(case, top)
+    return case
+
+
+def _check_holds_for(case: Case, top: Where) -> None:
+    """Every key a metric's reference holds for names a value of the resolved config."""
+    resolved = case.resolved()
+    for name, check in case.metrics.items():
+        for key in check.holds_for:
+            node = resolved
+            for part in key.split("."):
+                node = node.get(part, _MISSING) if isinstance(node, dict) else _MISSING
+            if node is _MISSING:
+                raise top.key("metrics").key(name).key("holds_for").error(
+                    f"{key!r} is not a key of this case (expected a dotted key such as domains.NAME.params.dt)")
+
+
+_MISSING = object()
 
 
 def _merge_case_tables(raw: dict, top: Where) -> dict:

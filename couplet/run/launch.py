@@ -157,7 +157,10 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     for key, check in case.metrics.items():
         value = metrics.get(key)
         checks[key] = {"value": value, "pass": value is not None and check.passes(value),
-                       **{k: v for k, v in vars(check).items() if v not in (None, 0.0)}}
+                       **{k: v for k, v in vars(check).items() if v not in (None, 0.0, [])}}
+        changed = check.overridden_by(case.overrides)
+        if changed:                  # the reference does not hold for this run: neither pass nor fail
+            checks[key].update({"pass": None, "note": f"not applicable to the overridden run (--set {changed})"})
     cpu = sum(d.get("cpu_s", 0.0) for d in domains.values())
     summary = {"case": case.name, "status": status, "wall_s": wall, "cpu_s": cpu, "warnings": warnings,
                "domains": domains, "metrics": metrics,
