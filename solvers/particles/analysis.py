@@ -1,8 +1,9 @@
 """Measurements on particle runs: block averages, radial distribution function, binned profiles.
 
 The radial distribution function counts pairs in numba on a cell grid of its own (cells of at
-least rmax / 2, so r > rc costs no more than the pairs it finds); profiles are one bincount pass
-per sum. Nothing here materialises the list of pairs.
+least rmax / 2, whatever the solver's cut-off: it visits about 3.7 candidates per pair within
+rmax); the binned profiles are one numba pass for all their sums. Nothing here materialises the
+list of pairs.
 """
 from __future__ import annotations
 
@@ -73,7 +74,7 @@ def _rdf_pair_counts(x, box, rmax, edges, hist):
     reach = np.zeros(3, np.int64)
     nc = np.ones(3, np.int64)
     for d in range(3):
-        m = int(box[d] * RDF_CELLS_PER_RMAX / rmax)
+        m = min(int(box[d] * RDF_CELLS_PER_RMAX / rmax), int((8.0 * n) ** (1.0 / 3.0)) + 5)   # <= ~8n cells
         if m >= 2 * RDF_CELLS_PER_RMAX + 1:
             nc[d], reach[d] = m, RDF_CELLS_PER_RMAX
     total = nc[0] * nc[1] * nc[2]
