@@ -284,7 +284,7 @@ def _rdf_brute_force(x, box, edges):
     (1500, (10.0, 11.0, 12.0), 2.0, 40),     # every axis gridded (strip shifts)
     (600, (7.0, 8.0, 9.0), 3.0, 30),         # x too short for 5 cells: rint on that axis
     (300, (4.0, 5.0, 6.0), 3.0, 25),         # rmax cut to half the shortest side
-    (2000, (30.0, 30.0, 30.0), 3.0, 30),     # a dilute box: fewer, wider cells than rmax / 2 (capped at ~8 N)
+    (300, (30.0, 30.0, 30.0), 3.0, 30),      # a dilute box: fewer, wider cells than rmax / 2 (capped at ~8 N)
 ])
 def test_rdf_counts_equal_the_brute_force_pairs(n, box, rmax, bins):
     g = np.random.default_rng(n)
