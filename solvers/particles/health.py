@@ -42,7 +42,8 @@ def motion_stats(x, v, f, n):
 
 
 def check_motion(x, v, f, n: int, dt: float, cell: float, step: int, fix: str, allmax=None) -> float:
-    """Raise StabilityError on non-finite particle data or a step longer than MAX_CELL_FRACTION cells.
+    """Raise StabilityError on non-finite particle data or a step longer than MAX_CELL_FRACTION cells
+    (`cell`: the smallest cell width the solver allows, its cut-off).
 
     `fix` says which parameter to change and to what (e.g. "domains.dpd.params.dt = 0.12: use
     at most 0.04"); `allmax` reduces a float over ranks (max). Returns the largest step length."""
@@ -55,7 +56,8 @@ def check_motion(x, v, f, n: int, dt: float, cell: float, step: int, fix: str, a
                              f" blew up; {fix}")
     if worst > MAX_CELL_FRACTION * cell:
         raise StabilityError(f"a particle moved {worst:.3g} in one step at step {step}, more than"
-                             f" {MAX_CELL_FRACTION:g} of the cell size {cell:g}: the step is too long; {fix}")
+                             f" {MAX_CELL_FRACTION:g} of a cell (cells are at least {cell:g} wide): the step is"
+                             f" too long; {fix}")
     return worst
 
 
