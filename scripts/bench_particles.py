@@ -194,7 +194,7 @@ def end_to_end(n, dt, steps):
     """`couplet run cases/dpd-equilibrium` of the same system: result.json's figures."""
     import tempfile
 
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     L = (n / 3.0) ** (1.0 / 3.0)
     with tempfile.TemporaryDirectory() as tmp:

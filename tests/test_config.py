@@ -129,7 +129,7 @@ def test_mesh_refinement_reaches_every_fem_domain():
 
 
 def test_a_check_does_not_judge_a_run_that_overrides_what_its_reference_holds_for():
-    from couplet.interface.case import MetricCheck
+    from couplet.run.case import MetricCheck
 
     check = MetricCheck(value=1.028, atol=0.006, holds_for=["domains.dpd.params.dt", "domains.dpd.params.a_matrix"])
     assert check.overridden_by(["run.t_end=4", "domains.dpd.params.box=[6.0, 6.0, 6.0]"]) is None

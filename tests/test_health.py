@@ -4,7 +4,7 @@ import logging
 import numpy as np
 import pytest
 
-from couplet.interface.case import RunConfig
+from couplet.solvers.common.resolved import RunConfig
 from couplet.solvers.dpd.config import Params
 from couplet.solvers.dpd.solver import run_dpd
 from couplet.solvers.particles.health import MAX_CELL_FRACTION, StabilityError, TemperatureBand, check_motion
@@ -118,7 +118,7 @@ def test_sph_density_guard_warns_then_stops_naming_c():
 
 
 def test_sph_velocity_guard_stops_a_run_past_the_time_step_limit(tmp_path):
-    from couplet.solvers.common.twin import run_inprocess
+    from couplet.run.twin import run_inprocess
 
     with pytest.raises(StabilityError, match=r"velocities blew up at step \d+ .*reduce dt \(now 0.0004\)"):
         run_inprocess("sph-couette-transient-single", tmp_path,
@@ -127,7 +127,7 @@ def test_sph_velocity_guard_stops_a_run_past_the_time_step_limit(tmp_path):
 
 
 def test_summary_carries_the_warnings_and_the_cpu_seconds(tmp_path):
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     s = run_case("dpd-equilibrium", out=tmp_path, quiet=True, overrides=[
         "domains.dpd.params.box=[6.0, 6.0, 6.0]", "domains.dpd.params.dt=0.08", "domains.dpd.params.rdf_samples=0",
@@ -143,7 +143,7 @@ def test_summary_carries_the_warnings_and_the_cpu_seconds(tmp_path):
 
 
 def test_md_step_too_long_for_the_cells_stops_naming_dt(tmp_path):
-    from couplet.interface.launch import run_case
+    from couplet.run.launch import run_case
 
     s = run_case("lj-fluid", out=tmp_path, quiet=True, overrides=[
         "run.t_end=3.0", "run.t_equil=1.0", "domains.md.params.box=[8.0, 8.0, 8.0]", "domains.md.params.dt=0.03",
@@ -154,7 +154,7 @@ def test_md_step_too_long_for_the_cells_stops_naming_dt(tmp_path):
 
 
 def test_explicit_heat_refuses_a_step_above_its_diffusion_limit():
-    from couplet.interface.case import load_case
+    from couplet.run.case import load_case
     from couplet.interface.errors import ConfigError
 
     load_case("heat-1d-split", ["domains.left.params.dt=0.0001"])        # below the limit: accepted
