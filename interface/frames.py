@@ -1,8 +1,9 @@
 """Received frames, stored per field, per time stamp and per peer.
 
-A Frame is what one peer rank committed for one field at one time stamp.
-The FrameLog answers: which stamps hold data for a field in [lo, hi], and
-the frames (from all peers) at a stamp, concatenated in peer order.
+A Frame is what one peer rank committed for one field at one time stamp (and coupling
+iteration: commit(t, iteration=k); 0 for a plain commit). The FrameLog answers: which stamps
+hold data of a field and iteration in [lo, hi], and the frames (from all peers) at a stamp, in
+peer order.
 Points that did not move since a peer's previous frame are shared (the same
 array object), which lets the Uniface reuse its cached sampling operator.
 """
@@ -21,19 +22,21 @@ class Frame:
     peer: int
     points: np.ndarray  # [n, dim]
     values: np.ndarray  # [n, k]
+    iteration: int = 0
 
 
 class FrameLog:
-    """Frames of one interface, indexed by field -> sorted stamps -> {peer: Frame}."""
+    """Frames of one interface, indexed by (field, iteration) -> sorted stamps -> {peer: Frame}."""
 
     def __init__(self, memory: int | None = None):
         self.memory = memory
-        self._stamps: dict[str, list[float]] = {}
-        self._frames: dict[str, dict[float, dict[int, Frame]]] = {}
+        self._stamps: dict[tuple[str, int], list[float]] = {}
+        self._frames: dict[tuple[str, int], dict[float, dict[int, Frame]]] = {}
 
     def add(self, frame: Frame) -> None:
-        stamps = self._stamps.setdefault(frame.field, [])
-        by_stamp = self._frames.setdefault(frame.field, {})
+        key = (frame.field, frame.iteration)
+        stamps = self._stamps.setdefault(key, [])
+        by_stamp = self._frames.setdefault(key, {})
         if frame.stamp not in by_stamp:
             bisect.insort(stamps, frame.stamp)
             by_stamp[frame.stamp] = {}
@@ -44,17 +47,17 @@ class FrameLog:
 
     @property
     def fields(self) -> list[str]:
-        return sorted(self._stamps)
+        return sorted({field for field, _ in self._stamps})
 
-    def stamps(self, field: str, lo: float = -np.inf, hi: float = np.inf) -> np.ndarray:
-        """Sorted stamps in [lo, hi] holding data of `field`."""
-        stamps = self._stamps.get(field, [])
+    def stamps(self, field: str, lo: float = -np.inf, hi: float = np.inf, iteration: int = 0) -> np.ndarray:
+        """Sorted stamps in [lo, hi] holding data of `field` at `iteration`."""
+        stamps = self._stamps.get((field, iteration), [])
         i, j = bisect.bisect_left(stamps, lo), bisect.bisect_right(stamps, hi)
         return np.array(stamps[i:j], dtype=float)
 
-    def at(self, field: str, stamp: float) -> list[Frame]:
-        """Frames of `field` at `stamp`, in peer order."""
-        frames = self._frames[field][stamp]
+    def at(self, field: str, stamp: float, iteration: int = 0) -> list[Frame]:
+        """Frames of `field` at `stamp` and `iteration`, in peer order."""
+        frames = self._frames[(field, iteration)][stamp]
         return [frames[p] for p in sorted(frames)]
 
     def forget(self, t: float, keep_latest: bool = False) -> None:
@@ -73,3 +76,13 @@ class FrameLog:
             for field, stamps in self._stamps.items():
                 while len(stamps) > n:
                     del self._frames[field][stamps.pop(0)]
+
+    def next_after(self, t: float, iteration: int) -> tuple[float, int] | None:
+        """The earliest (stamp, iteration) held after (t, iteration) in that order, over all fields."""
+        best = None
+        for (_, it), stamps in self._stamps.items():
+            for s in stamps[bisect.bisect_left(stamps, t):]:
+                if (s, it) > (t, iteration):
+                    best = (s, it) if best is None else min(best, (s, it))
+                    break
+        return best

@@ -21,6 +21,7 @@ import scipy.sparse.linalg
 
 from . import kernels
 from .errors import ConfigError, SamplingError
+from .prepared import Prepared, PreparedNearest, PreparedRadial
 
 
 def _positive(name: str, value) -> float:
@@ -51,6 +52,12 @@ def _points(source, query):
     if not (np.isfinite(src).all() and np.isfinite(qry).all()):
         raise ValueError("source and query points must be finite (found NaN or inf)")
     return src, qry
+
+
+def _source(source) -> np.ndarray:
+    """Checked source points [n, d] (for prepare)."""
+    src = np.asarray(source, dtype=np.float64)
+    return _points(src, src[:0] if src.ndim == 2 else src[:0, None])[0]
 
 
 MAX_PAIRS = 500_000_000  # a radius search that would store more pairs than this is refused
@@ -104,6 +111,12 @@ class SpatialSampler:
         """Values at `query` from `values` given at `source` (convenience: operator @ values)."""
         return self.operator(source, query) @ values
 
+    def prepare(self, source: np.ndarray) -> Prepared:
+        """This sampler bound to `source` [n, d]: `ev(query, values)` answers at query points that move
+        on every call without rebuilding an operator (prepared.py). The base form builds the operator
+        per call; the radial averages and the nearest-point samplers evaluate on a grid built once."""
+        return Prepared(self, _source(source))
+
     def _pairs_checked(self, source, query, mode=kernels.D2, param=0.0):
         """Checked points, padded copies and the radius-r pairs (d^2, or weights for mode >= 0);
         raises if a query has none."""
@@ -140,6 +153,9 @@ class NearestNeighbor(SpatialSampler):
     def operator(self, source, query):
         return _nearest_operator(self, source, query, self.r)
 
+    def prepare(self, source):
+        return PreparedNearest(self, _source(source))
+
 
 class Exact(SpatialSampler):
     """The value pushed at (within `tol` of) the query point itself; the nearest such point."""
@@ -156,6 +172,9 @@ class Exact(SpatialSampler):
 
     def operator(self, source, query):
         return _nearest_operator(self, source, query, self.tol)
+
+    def prepare(self, source):
+        return PreparedNearest(self, _source(source))
 
 
 class PseudoLinear(SpatialSampler):
@@ -193,6 +212,9 @@ class _Radial(SpatialSampler):
     def operator(self, source, query):
         src, qry, _, _, indptr, ind, w = self._pairs_checked(source, query, self._mode, self._param())
         return _csr(w, ind, indptr, (len(qry), len(src)))
+
+    def prepare(self, source):
+        return PreparedRadial(self, _source(source), self._mode, self._param())
 
 
 class MovingAverage(_Radial):

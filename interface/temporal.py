@@ -5,6 +5,11 @@ A temporal sampler answers three questions for a fetch at time t:
   span(t)           the interval of frame stamps worth keeping/looking at;
   weights(stamps,t) indices into the sorted available stamps and the weight of each.
 A fetch is then sum_j w_j * spatial(frames at stamp_j).
+
+Hold and Extrapolate are the samplers of explicit coupling, where a program steps from its exchange
+at t_k to the next one with the peer's data of t_k (and before): they read only the frames stamped
+at or before the fetching program's own last commit (`lagged`), so they never wait for the peer's
+next exchange, and the answer does not depend on how far the peer has run ahead.
 """
 from __future__ import annotations
 
@@ -29,6 +34,9 @@ class TemporalSampler:
     # True when the horizon must be reached by a real frame, not by a forecast: interpolation needs
     # the frame after t itself, while a forecast only says that no frame comes before it.
     needs_frame_at_horizon: ClassVar[bool] = False
+    # True when only frames stamped at or before the fetching side's own last commit count: the
+    # Uniface then asks horizon and span at min(t, last commit) instead of t (Hold, Extrapolate)
+    lagged: ClassVar[bool] = False
 
     def horizon(self, t: float) -> float:
         raise NotImplementedError
@@ -162,7 +170,43 @@ class Gauss(TemporalSampler):
         return idx, w / w.sum()
 
 
-TEMPORAL: dict[str, type[TemporalSampler]] = {cls.kind: cls for cls in (Exact, Mean, Linear, Gauss, Sum)}
+class Hold(TemporalSampler):
+    """The latest frame stamped at or before min(t, this side's last commit): zero-order hold of the
+    peer's data between exchanges."""
+
+    kind = "hold"
+    lagged = True
+
+    def horizon(self, t):
+        return t
+
+    def span(self, t):
+        return (-math.inf, t)
+
+    def weights(self, stamps, t):
+        if len(stamps) == 0:
+            raise _no_frames(f"temporal {type(self).__name__}", t, -math.inf, t, stamps)
+        return np.array([len(stamps) - 1]), np.ones(1)
+
+
+class Extrapolate(Hold):
+    """Linear extrapolation to t from the two latest frames stamped at or before min(t, this side's
+    last commit), s0 < s1: v(t) = v1 + (t - s1) / (s1 - s0) (v1 - v0); with one frame, or t = s1,
+    that frame (as Hold)."""
+
+    kind = "extrapolate"
+
+    def weights(self, stamps, t):
+        idx, w = super().weights(stamps, t)
+        s1 = stamps[-1]
+        if len(stamps) < 2 or t <= s1:
+            return idx, w
+        a = (t - s1) / (s1 - stamps[-2])
+        return np.array([len(stamps) - 1, len(stamps) - 2]), np.array([1.0 + a, -a])
+
+
+TEMPORAL: dict[str, type[TemporalSampler]] = {cls.kind: cls for cls in (
+    Exact, Mean, Linear, Gauss, Sum, Hold, Extrapolate)}
 
 
 def from_config(spec: dict, where: str = "temporal") -> TemporalSampler:

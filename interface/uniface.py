@@ -5,7 +5,13 @@ stamped t, to every peer rank whose receive span meets this rank's send span;
 fetch(field, points, t, spatial, temporal) waits until every peer it needs has
 committed far enough for the temporal sampler, then samples the stored frames.
 The sampling operator of a frame set is cached, so frames whose points did not
-move (sent once, then flagged as unchanged) cost one sparse mat-vec each.
+move (sent once, then flagged as unchanged) cost one sparse mat-vec each; when
+the query points move instead (particles fetching at their own positions), the
+sampler is prepared once on the frame's points (prepared.py) and each frame's
+values at the last query are kept, so fetches at the same points and another
+time only recombine them. commit(t, iteration=k) stamps the iterations of an
+implicit coupling window; fetch(..., iteration=k) reads them. set_periodic makes
+the samplers see a periodic box (geometry.PeriodicBox).
 """
 from __future__ import annotations
 
@@ -18,7 +24,7 @@ import numpy as np
 
 from .errors import CouplingError, CouplingTimeout, PeerFinished
 from .frames import Frame, FrameLog
-from .geometry import Box, Span, spans_meet
+from .geometry import Box, PeriodicBox, Span, spans_meet
 from .spatial import SpatialSampler
 from .temporal import Exact as ExactTime
 from .temporal import TemporalSampler
@@ -52,12 +58,15 @@ class Uniface:
         n_peers = endpoint.remote_size
         self._staged: dict[str, list[tuple[np.ndarray, np.ndarray, bool]]] = {}
         self._last_commit: float | None = None
+        self._last_iteration = 0
+        self._periodic: PeriodicBox | None = None
         self._prev_points: dict[str, np.ndarray] = {}
         self._peers_with_prev: dict[str, set[int]] = {}
         self._log = FrameLog()
         self._peer_points: dict[tuple[int, str], np.ndarray] = {}
         self._vector: dict[str, bool] = {}
         self._peer_last = np.full(n_peers, -math.inf)
+        self._peer_last_iteration = np.zeros(n_peers, dtype=np.int64)
         self._peer_forecast = np.full(n_peers, -math.inf)
         self._peer_done: dict[int, float] = {}
         self._send_spans: list[Span] = []
@@ -84,6 +93,25 @@ class Uniface:
         if not np.isfinite(pts).all():
             raise ValueError(f"{self._where(op, field)}: points contain NaN or inf")
         return pts
+
+    def _iteration(self, k, op: str) -> int:
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+            raise ValueError(f"{self._where(op)}: iteration must be an integer >= 0, got {k!r}")
+        return int(k)
+
+    def set_periodic(self, lo, hi, periodic) -> None:
+        """Sample as in the box [lo, hi) periodic along the axes where `periodic` is true: the source
+        points within a sampler's radius of a periodic face get images beyond the opposite face."""
+        box = PeriodicBox(tuple(lo), tuple(hi), tuple(periodic))
+        if box.dim != self.dim:
+            raise ValueError(f"{self._where('set_periodic')}: box has dimension {box.dim}, expected {self.dim}")
+        self._periodic = box if any(box.periodic) else None
+        self._cache.clear()
+
+    @property
+    def periodic(self) -> PeriodicBox | None:
+        """The periodic box the samplers see (None: not periodic)."""
+        return self._periodic
 
     @staticmethod
     def _time(t, what: str) -> float:
@@ -117,12 +145,16 @@ class Uniface:
         staged.append((pts, vals, vector))
         self.seconds["push"] += time.perf_counter() - t0
 
-    def commit(self, t: float) -> None:
-        """Send everything pushed since the last commit, stamped t, without blocking."""
+    def commit(self, t: float, iteration: int = 0) -> None:
+        """Send everything pushed since the last commit, stamped t (and the coupling iteration of an
+        implicit window: (t, iteration) must increase, in that order), without blocking."""
         t0 = time.perf_counter()
         t = self._time(t, self._where("commit"))
-        if self._last_commit is not None and t <= self._last_commit:
-            raise ValueError(f"{self._where('commit')}: time {t:g} must be later than the last commit {self._last_commit:g}")
+        k = self._iteration(iteration, "commit")
+        if self._last_commit is not None and (t, k) <= (self._last_commit, self._last_iteration):
+            last = f"{self._last_commit:g}" + (f" iteration {self._last_iteration}" if self._last_iteration else "")
+            now = f"{t:g}" + (f" iteration {k}" if k else "")
+            raise ValueError(f"{self._where('commit')}: time {now} must be later than the last commit {last}")
         self._receive()
         fields = {}
         for name, parts in self._staged.items():
@@ -147,9 +179,9 @@ class Uniface:
                 known = peer in self._peers_with_prev[name]
                 payload[name] = (None if known else pts, vals, vector)
                 self._peers_with_prev[name].add(peer)
-            self._ep.send(peer, ("frame", t, payload))
+            self._ep.send(peer, ("frame", t, payload, k))
             self.frames_sent += 1
-        self._last_commit = t
+        self._last_commit, self._last_iteration = t, k
         self.seconds["commit"] += time.perf_counter() - t0
 
     def forecast(self, t: float) -> None:
@@ -180,7 +212,7 @@ class Uniface:
         for peer, msg in self._ep.poll():
             kind = msg[0]
             if kind == "frame":
-                _, t, payload = msg
+                _, t, payload, k = msg
                 for name, (pts, vals, vector) in payload.items():
                     key = (peer, name)
                     if pts is None:
@@ -188,8 +220,9 @@ class Uniface:
                     else:
                         self._peer_points[key] = pts
                     self._vector[name] = vector
-                    self._log.add(Frame(name, t, peer, pts, vals))
+                    self._log.add(Frame(name, t, peer, pts, vals, k))
                 self._peer_last[peer] = t
+                self._peer_last_iteration[peer] = k
             elif kind == "span":
                 _, which, span = msg
                 spans = self._peer_send_spans if which == "send" else self._peer_recv_spans
@@ -208,16 +241,19 @@ class Uniface:
             return self._peer_last
         return np.maximum(self._peer_last, np.nextafter(self._peer_forecast, -math.inf))
 
-    def _wait(self, horizon: float, t: float, what: str, frames_only: bool = False) -> tuple[list[int], float]:
-        """Block until every needed peer covers `horizon`; return the needed peers and their common cover."""
+    def _wait(self, horizon: float, t: float, what: str, frames_only: bool = False,
+              iteration: int = 0) -> tuple[list[int], float]:
+        """Block until every needed peer covers `horizon` (its commit (horizon, iteration) or a later
+        one, where iteration > 0); return the needed peers and their common cover."""
         t_start = time.perf_counter()
         deadline, backoff = t_start + self.timeout, Backoff()
         while True:
             self._receive()
             needed = [p for p in range(self._ep.remote_size)
                       if spans_meet(self._peer_send_spans.get(p), self._recv_spans, t)]
-            covered = self._covered(frames_only)
-            missing = [p for p in needed if covered[p] < horizon]
+            covered = self._covered(frames_only or iteration > 0)
+            missing = [p for p in needed if covered[p] < horizon or (
+                iteration > 0 and covered[p] == horizon and self._peer_last_iteration[p] < iteration)]
             if not missing:
                 self.seconds["wait"] += time.perf_counter() - t_start
                 return needed, (min(covered[p] for p in needed) if needed else math.inf)
@@ -226,81 +262,129 @@ class Uniface:
                 p = finished[0]
                 raise PeerFinished(f"{what}: domain {self.peer_domain!r} rank {p} closed interface {self.name!r}"
                                    f" after its last commit at t = {self._peer_done[p]:g}; it will never commit"
-                                   f" t >= {horizon:g}")
+                                   f" t >= {horizon:g}" + (f" iteration {iteration}" if iteration else ""))
             if time.perf_counter() > deadline:
                 last = ", ".join(f"rank {p}: {'never' if covered[p] == -math.inf else f'{covered[p]:g}'}"
                                  for p in missing)
                 raise CouplingTimeout(f"{what}: waited {self.timeout:g} s for domain {self.peer_domain!r} to commit"
-                                      f" t >= {horizon:g} on interface {self.name!r}; last commits: {last}")
+                                      f" t >= {horizon:g}" + (f" iteration {iteration}" if iteration else "")
+                                      + f" on interface {self.name!r}; last commits: {last}")
             backoff.sleep(self._ep)
 
-    def fetch(self, name: str, points, t: float, spatial: SpatialSampler, temporal: TemporalSampler) -> np.ndarray:
-        """Values of field `name` at points [M, dim] and time t; [M] or [M, k] as pushed."""
+    def fetch(self, name: str, points, t: float, spatial: SpatialSampler, temporal: TemporalSampler,
+              iteration: int = 0) -> np.ndarray:
+        """Values of field `name` at points [M, dim] and time t (of the peer's commits at `iteration`);
+        [M] or [M, k] as pushed."""
         t0 = time.perf_counter()
         what = self._where("fetch", name)
         query = self._points(points, "fetch", name)
         t = self._time(t, what)
         if not isinstance(spatial, SpatialSampler) or not isinstance(temporal, TemporalSampler):
             raise ValueError(f"{what}: expected a spatial and a temporal sampler, got {spatial!r}, {temporal!r}")
-        stamps, frames = self._select(name, t, temporal, what)
+        stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch"))
         idx, weights = temporal.weights(stamps, t)
         groups: dict[Any, list] = {}
         for j, w in zip(idx, weights):
             fs = frames(stamps[j])
             key = tuple((f.peer, id(f.points)) for f in fs)
-            groups.setdefault(key, [fs, 0.0])
-            group = groups[key]
+            group = groups.setdefault(key, [fs, 0.0, []])
             vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
             group[1] = group[1] + w * vals
+            group[2].append((w, fs, vals))
         out = None
-        for key, (fs, vals) in groups.items():
-            part = self._operator(name, key, fs, query, spatial) @ vals
+        for key, (fs, vals, parts) in groups.items():
+            part = self._sample(name, key, fs, query, spatial, vals, parts)
             out = part if out is None else out + part
         self.seconds["fetch"] += time.perf_counter() - t0
         return out if self._vector.get(name) else out[:, 0]
 
-    def _select(self, name: str, t: float, temporal: TemporalSampler, what: str):
-        needed, cover = self._wait(temporal.horizon(t), t, what, temporal.needs_frame_at_horizon)
+    def _select(self, name: str, t: float, temporal: TemporalSampler, what: str, iteration: int = 0):
+        tq = t
+        if temporal.lagged and self._last_commit is not None:
+            tq = min(t, self._last_commit)    # explicit coupling: the peer's data up to my last exchange
+        needed, cover = self._wait(temporal.horizon(tq), tq, what, temporal.needs_frame_at_horizon, iteration)
         if name not in self._log.fields:
             raise ValueError(f"{what}: unknown field {name!r}; domain {self.peer_domain!r} pushed"
                              f" {self._log.fields or 'no fields yet'}")
-        lo, hi = temporal.span(t)
-        return self._log.stamps(name, lo, min(hi, cover)), lambda s: self._log.at(name, s)
+        lo, hi = temporal.span(tq)
+        return (self._log.stamps(name, lo, min(hi, cover), iteration),
+                lambda s: self._log.at(name, s, iteration))
 
-    def _operator(self, name, key, frames, query, spatial):
-        """The sampling operator from the frames' points to the query, cached per (points, sampler)."""
+    def _sample(self, name, key, frames, query, spatial, vals, parts):
+        """The frames' values at the query. A frame set's first query gets the sampling operator, kept
+        while that query comes back (fixed points: one mat-vec per fetch). Other queries (points that
+        move) go through the sampler prepared once on the frames' points, and each frame's values at
+        the last few queries are kept, so a fetch at the same points and another time only recombines
+        them. parts: (weight, frames, values) per stamp of the group."""
         cache = self._cache.setdefault(name, OrderedDict())
         ckey = (key, id(spatial))
-        hit = cache.get(ckey)
-        if hit is not None:
-            cspatial, cquery, op, _ = hit
-            if cspatial is spatial and (cquery is query or (cquery.shape == query.shape
-                                                            and np.array_equal(cquery, query))):
-                cache.move_to_end(ckey)
-                return op
-        source = frames[0].points if len(frames) == 1 else np.concatenate([f.points for f in frames])
-        op = spatial.operator(source, query)
-        # the entry holds the frames and the sampler, so the ids in its key stay theirs
-        cache[ckey] = (spatial, query.copy(), op, frames)
+        entry = cache.get(ckey)
+        if entry is None or entry["spatial"] is not spatial:
+            source = frames[0].points if len(frames) == 1 else np.concatenate([f.points for f in frames])
+            index = None
+            if self._periodic is not None:
+                source, index = self._periodic.images(source, spatial.r)
+            # the entry holds the frames and the sampler, so the ids in its key stay theirs
+            entry = cache[ckey] = {"spatial": spatial, "frames": frames, "source": source, "index": index,
+                                   "query": query.copy(), "op": spatial.operator(source, query),
+                                   "prepared": None, "moving": []}
+            while len(cache) > 8:
+                cache.popitem(last=False)
         cache.move_to_end(ckey)
-        while len(cache) > 8:
-            cache.popitem(last=False)
-        return op
+        index = entry["index"]
+        if _same(entry["query"], query):
+            return entry["op"] @ (vals if index is None else vals[index])
+        moving = entry["moving"]      # [(query, {frame values ids: (frames, values at query)})], newest last
+        at = next((i for i, m in enumerate(moving) if _same(m[0], query)), None)
+        if at is None:
+            if entry["prepared"] is None:
+                entry["prepared"] = spatial.prepare(entry["source"])
+            slot = (query.copy(), {})
+            del moving[:-2]
+        else:
+            slot = moving.pop(at)
+        moving.append(slot)
+        results = slot[1]
+        out = None
+        for w, fs, v in parts:
+            rkey = tuple(id(f.values) for f in fs)
+            hit = results.get(rkey)
+            if hit is None:
+                hit = results[rkey] = (fs, entry["prepared"](query, v if index is None else v[index]))
+            out = w * hit[1] if out is None else out + w * hit[1]
+        for rkey in list(results)[:-4]:
+            del results[rkey]
+        return out
 
-    def fetch_points(self, name: str, t: float, temporal: TemporalSampler | None = None) -> np.ndarray:
+    def fetch_points(self, name: str, t: float, temporal: TemporalSampler | None = None,
+                     iteration: int = 0) -> np.ndarray:
         """Raw points [n, dim] received for `name` at the stamp `t` (all peers, in rank order)."""
-        return self._raw(name, t, temporal, 0)
+        return self._raw(name, t, temporal, 0, iteration)
 
-    def fetch_values(self, name: str, t: float, temporal: TemporalSampler | None = None) -> np.ndarray:
+    def fetch_values(self, name: str, t: float, temporal: TemporalSampler | None = None,
+                     iteration: int = 0) -> np.ndarray:
         """Raw values received for `name` at the stamp `t`, aligned with fetch_points."""
-        vals = self._raw(name, t, temporal, 1)
+        vals = self._raw(name, t, temporal, 1, iteration)
         return vals if self._vector.get(name) else vals[:, 0]
 
-    def _raw(self, name, t, temporal, which):
+    def next_commit(self, t: float, iteration: int = 0) -> tuple[float, int]:
+        """Wait for the peer's first commit after (t, iteration) and return its (t, iteration): the
+        receiving side of an implicit window learns so whether the peer repeats the window
+        (same t, next iteration) or has moved on."""
+        what = self._where("next_commit")
+        t, k = self._time(t, what), self._iteration(iteration, "next_commit")
+        self._wait(t, t, what, True, k + 1)
+        found = self._log.next_after(t, k)
+        if found is None:
+            raise CouplingError(f"{what}: domain {self.peer_domain!r} committed after t = {t:g} iteration {k}"
+                                f" but sent no field")
+        return found
+
+    def _raw(self, name, t, temporal, which, iteration=0):
         what = self._where("fetch_points" if which == 0 else "fetch_values", name)
         temporal = temporal or ExactTime()
         t = self._time(t, what)
-        stamps, frames = self._select(name, t, temporal, what)
+        stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch_values"))
         idx, _ = temporal.weights(stamps, t)
         fs = frames(stamps[idx[0]])
         return np.concatenate([f.points if which == 0 else f.values for f in fs])
@@ -341,6 +425,10 @@ class Uniface:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a is b or (a.shape == b.shape and np.array_equal(a, b))
 
 
 def _connect(scheme, domain, names, timeout, hub, rank, size) -> dict[str, Endpoint]:

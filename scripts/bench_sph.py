@@ -94,13 +94,14 @@ def pysph_run(python: str, steps: int) -> dict | None:
 
 PARTS = [("system", "SphSystem.step", "step"), ("engine", "ParticleSystem.pair", "pair loops (density + force)"),
          ("engine", "ParticleSystem.refresh", "engine refresh (ghosts, sort)"), ("system", "_kick", "kicks"),
-         ("system", "morris_carrier", "Morris carrier"), ("hybrid", "Coupler.classify", "classify"),
-         ("hybrid", "Coupler.impose", "impose velocity (incl. waits for frames)"),
-         ("hybrid", "Coupler.after_density", "density constraint"),
-         ("hybrid", "Coupler.after_drift", "flux, deletion, insertion"), ("hybrid", "Coupler.exchange", "exchange"),
-         ("hybrid", "Coupler._rows_values", "constraint values (in the two above)"),
-         ("interp", "QuinticGrid.at_rows", "grid evaluation (in the above)"),
-         ("interp", "QuinticGrid.__init__", "grid build")]
+         ("system", "morris_carrier", "Morris carrier"), ("hybrid", "LayerConstraint.classify", "classify"),
+         ("hybrid", "LayerConstraint.impose", "impose velocity (incl. waits for frames)"),
+         ("hybrid", "LayerConstraint.after_density", "density constraint"),
+         ("hybrid", "LayerConstraint.after_drift", "flux, deletion, insertion"),
+         ("hybrid", "LayerConstraint.exchange", "exchange"),
+         ("uniface", "Uniface.fetch", "interface fetches (in the above)"),
+         ("prepared", "PreparedRadial.__call__", "prepared sampler evaluation (in the above)"),
+         ("prepared", "PreparedRadial.__init__", "prepared sampler build")]
 
 
 def profiled_program(argv) -> None:
@@ -111,9 +112,10 @@ def profiled_program(argv) -> None:
 
     from couplet.solvers.common.driver import main as driver_main
     from couplet.solvers.particles import system as engine
-    from couplet.solvers.sph import config, hybrid, interp, solver, system
+    from couplet.interface import prepared, uniface
+    from couplet.solvers.sph import config, hybrid, solver, system
 
-    modules = {"system": system, "engine": engine, "hybrid": hybrid, "interp": interp}
+    modules = {"system": system, "engine": engine, "hybrid": hybrid, "uniface": uniface, "prepared": prepared}
     spent, calls = defaultdict(float), defaultdict(int)
     for mod, path, label in PARTS:
         owner = modules[mod]

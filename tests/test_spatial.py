@@ -339,3 +339,33 @@ def test_exp_kernel_accuracy():
     w = t.copy()
     kernels._exp_inplace(w, np.empty(len(w), dtype=np.int64))
     np.testing.assert_allclose(w, np.exp(t), rtol=5e-14, atol=0)
+
+
+PREPARED = {"sph_quintic": spatial.SphQuintic(0.3), "gaussian": spatial.Gaussian(0.3, 0.1),
+            "shepard": spatial.Shepard(0.3), "moving_average": spatial.MovingAverage(0.3),
+            "nearest": spatial.NearestNeighbor(0.3), "exact": spatial.Exact(1e-9),
+            "linear_fit": spatial.LinearFit(0.3), "pseudo_linear": spatial.PseudoLinear(0.3)}
+
+
+@pytest.mark.parametrize("name", sorted(PREPARED))
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_prepared_sampler_equals_the_operator_at_moving_queries(name, d):
+    # prepare(source) once, then queries that move on every call: the same values as the operator
+    # (and, for the radial kernels, as the brute-force numpy weights)
+    s = PREPARED[name]
+    src = cloud(300 * d, d, seed=11)
+    vals = np.c_[np.sin(3 * src[:, 0]), src.sum(1)]
+    ev = s.prepare(src)
+    refs = {"sph_quintic": lambda dd: sph(dd, 0.3), "gaussian": lambda dd: np.exp(-dd ** 2 / (2 * 0.1 ** 2)),
+            "moving_average": lambda dd: np.ones_like(dd)}
+    for step in range(3):
+        q = src[::7] if name == "exact" else 0.2 + 0.6 * cloud(40, d, seed=step)
+        got = ev(q, vals)
+        np.testing.assert_allclose(got, s.operator(src, q) @ vals, rtol=1e-12, atol=1e-13)
+        if name in refs:
+            np.testing.assert_allclose(got, ref_radial(q, src, 0.3, refs[name]) @ vals, rtol=1e-12, atol=1e-13)
+        if name == "shepard":
+            np.testing.assert_allclose(got, ref_shepard(q, src, 0.3) @ vals, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(ev(q, vals[:, 1]), got[:, 1], rtol=1e-14, atol=1e-14)   # scalar values
+    with pytest.raises(SamplingError, match="no source point within the support of query point 1"):
+        ev(np.vstack([src[:1], np.full((1, d), 5.0)]), vals)

@@ -225,12 +225,25 @@ def test_normal_pressure_correction_matches_brute_force():
     x, v, types, L, _ = _random_fluid(seed=5)
     rc = 0.3
     fl = Fluid(dim=2, mass=0.01, rho0=1.0, eta=0.7, c=10.0, rc=rc)
-    sysm = SphSystem(None, L, (True, True), fl, dt=1e-3)
-    sysm.add(x, v, np.arange(len(x)), types)
     nrm = np.zeros((len(x), 3))
     nrm[x[:, 1] < 0.3, 1] = 1.0
     nrm[x[:, 1] > 0.6, 1] = -1.0
-    sysm.truncation_normals = lambda s: nrm[s.p.id[:s.p.n]]
+
+    class Normals:            # a constraint that only gives the normals (every row FLUID)
+        def classify(self, s):
+            s.mode[:s.p.n] = 0
+
+        def impose(self, s, t):
+            pass
+
+        def after_density(self, s):
+            pass
+
+        def normals(self, s):
+            return nrm[s.p.id[:s.p.n]]
+
+    sysm = SphSystem(None, L, (True, True), fl, dt=1e-3, constraint=Normals())
+    sysm.add(x, v, np.arange(len(x)), types)
     sysm.start()
     p = sysm.p
     n = p.n

@@ -64,11 +64,11 @@ def test_numba_classification_equals_region_phi():
 def test_periodic_images_of_the_pushed_points():
     # every point within r of a periodic face gets its image (images of images at the corners), in
     # a fixed order: the originals, then per periodic axis the images near its lower, then upper face
-    from couplet.solvers.sph.hybrid import _images
+    from couplet.interface.geometry import PeriodicBox
 
     rng = np.random.default_rng(3)
     x = rng.random((500, 2)) * [2.0, 1.0]
-    pts, idx = _images(x, np.array([0, 1]), np.zeros(2), np.array([2.0, 1.0]), 0.1)
+    pts, idx = PeriodicBox((0.0, 0.0), (2.0, 1.0), (True, True)).images(x, 0.1)
     ref, ref_idx = x, np.arange(len(x))
     for a, L in ((0, 2.0), (1, 1.0)):
         lo, hi = np.flatnonzero(ref[:, a] < 0.1), np.flatnonzero(ref[:, a] >= L - 0.1)
@@ -78,10 +78,8 @@ def test_periodic_images_of_the_pushed_points():
                                                                                                ref_idx[hi]])
     np.testing.assert_array_equal(pts, ref)
     np.testing.assert_array_equal(idx, ref_idx)
-    corners = (np.abs(pts[:, 0] - 1.0) > 1.0) & (np.abs(pts[:, 1] - 0.5) > 0.5)
-    assert corners.sum() == ((np.abs(x[:, 0] - 1.0) > 0.9) & (np.abs(x[:, 1] - 0.5) > 0.4)).sum() > 0
-    diff = np.abs(pts - x[idx])                     # each image is its original shifted by 0 or L per axis
-    assert np.all(np.isclose(diff, 0.0, atol=1e-12) | np.isclose(diff, [2.0, 1.0], atol=1e-12))
+    only_x, _ = PeriodicBox((0.0, 0.0), (2.0, 1.0), (True, False)).images(x, 0.1)
+    assert len(only_x) == len(x) + ((x[:, 0] < 0.1) | (x[:, 0] >= 1.9)).sum()
 
 
 def uniform_flow_case(V=0.5, t_end=0.1, dt_comm=1.25e-3, separate=False):
@@ -89,7 +87,7 @@ def uniform_flow_case(V=0.5, t_end=0.1, dt_comm=1.25e-3, separate=False):
     leave the band at its top truncation line and must be inserted at its bottom one."""
     problem = {"kind": "periodic", "box": [0.5, 1.0], "eta": 0.1, "c": 10.0, "v0": [0.0, V]}
     field = lambda src, r: {"from": src, "spatial": {"kind": "sph_quintic", "r": r},   # noqa: E731
-                            "temporal": {"kind": "exact"}}
+                            "temporal": {"kind": "extrapolate"}}
     raw = {"run": {"t_end": t_end, "dt_comm": dt_comm, "timeout": 60.0},
            "problem": problem,
            "domains": {"fine": {"solver": "sph", "params": {"spacing": 0.025, "dt": 6.25e-4,
@@ -192,78 +190,57 @@ def test_coarse_dt_far_beyond_its_limit_stops_with_the_reason(tmp_path):
                       HARD + ["domains.coarse.params.dt=1.25e-3", "run.dt_comm=1.25e-3", "run.t_end=0.0125"])
 
 
-def test_fast_constraint_equals_the_interface_sampler():
+def test_constraints_equal_a_fresh_sample_of_the_frames(tmp_path, monkeypatch):
+    # the constrained velocities and densities are the other program's frames sampled at the rows
+    # with the case's samplers, extrapolated linearly from the last two exchanges: checked against
+    # SphQuintic's operator on the raw frames (periodic images added as the interface does) and
+    # the extrapolation formula written out, every step of both programs
     from couplet.interface import spatial
-    from couplet.solvers.sph.interp import QuinticGrid
-
-    rng = np.random.default_rng(2)
-    src = rng.random((400, 2))
-    vals = np.c_[np.sin(3 * src[:, 0]), src[:, 1] ** 2, 1 + src[:, 0] * src[:, 1]]
-    query = 0.15 + 0.7 * rng.random((90, 2))
-    r = 0.12
-    ref = spatial.SphQuintic(r).operator(src, query) @ vals
-    grid0 = QuinticGrid(src, vals, r)
-    np.testing.assert_allclose(grid0(query), ref, rtol=1e-12, atol=1e-14)
-    with pytest.raises(ValueError, match="no source point"):
-        QuinticGrid(src, vals, r)(np.array([[5.0, 5.0]]))
-    src3, query3 = rng.random((3000, 3)), 0.2 + 0.6 * rng.random((50, 3))      # and in 3D, scalar values
-    ref3 = spatial.SphQuintic(0.2).operator(src3, query3) @ src3[:, 2]
-    np.testing.assert_allclose(QuinticGrid(src3, src3[:, 2], 0.2)(query3), ref3, rtol=1e-12, atol=1e-14)
-    from couplet.solvers.sph.interp import _cells
-    cell = _cells(src, grid0.lo, r, grid0.n)                  # binned stably by cell, as argsort would
-    order = np.argsort(cell, kind="stable")
-    np.testing.assert_array_equal(grid0.pts, src[order])
-    np.testing.assert_array_equal(grid0.start, np.searchsorted(cell[order], np.arange(int(np.prod(grid0.n)) + 1)))
-    rows = np.array([3, 0, 7])                                # at a system's rows (engine frame + origin)
-    grid = QuinticGrid(src, vals, r)
-    x = np.zeros((10, 3))
-    x[:, :2] = query[:10] - [0.1, 0.2]
-    np.testing.assert_array_equal(grid.at_rows(x, np.array([0.1, 0.2, 0.0]), rows),
-                                  grid.table(x[rows, :2] + [0.1, 0.2]))
-
-
-def test_cached_constraints_equal_a_fresh_interpolation(tmp_path, monkeypatch):
-    # the per-step constraints reuse the frames' values at the rows (until the rows move or a frame
-    # arrives) and at the insertion points (per pair of frames): they must equal a fresh sample
-    from couplet.solvers.sph.hybrid import Coupler
+    from couplet.solvers.sph.hybrid import LayerConstraint
 
     checked = {"impose": 0, "density": 0}
-    impose, after_density = Coupler.impose, Coupler.after_density
+    impose, after_density = LayerConstraint.impose, LayerConstraint.after_density
+
+    def fresh(self, system, rows, t, col, width):
+        uniface, name, cfg, _ = self.recv["velocity"]
+        q = system.physical(rows)
+        stamps = [s for s in (self.t_k, self.t_prev) if s is not None]
+        tables = []
+        for s in stamps:
+            src, vals = uniface.fetch_points(name, s), uniface.fetch_values(name, s)
+            if uniface.periodic is not None:
+                src, idx = uniface.periodic.images(src, cfg.spatial.r)
+                vals = vals[idx]
+            tables.append(spatial.SphQuintic(cfg.spatial.r).operator(src, q) @ vals[:, col:col + width])
+        if len(tables) == 1 or t <= self.t_k:
+            return tables[0]
+        a = (t - self.t_k) / (self.t_k - self.t_prev)
+        return (1 + a) * tables[0] - a * tables[1]
 
     def checked_impose(self, system, t):
         impose(self, system, t)
         rows = self._rows
-        if len(rows):
-            fresh = self.sample("velocity", system.physical(rows), t)
-            np.testing.assert_array_equal(system.p.v[rows, :system.dim], fresh)
+        if self.t_k is not None and len(rows):
+            np.testing.assert_allclose(system.p.v[rows, :2], fresh(self, system, rows, t, 0, 2), rtol=1e-9, atol=1e-12)
             checked["impose"] += 1
 
     def checked_density(self, system):
         after_density(self, system)
         rows = self._rows
-        if len(rows):
-            fresh = self.sample("density", system.physical(rows), system.t)
-            np.testing.assert_array_equal(system.d[rows], fresh / system.fluid.mass)
-            vel = self.sample("velocity", self.points, system.t)
-            now, before = self._points_values("velocity")
-            w, ex = self._weight(system.t)
-            np.testing.assert_array_equal(now + w * (now - before) if ex else now, np.c_[
-                vel, self.sample("density", self.points, system.t)])
+        if self.t_k is not None and len(rows):
+            np.testing.assert_allclose(system.d[rows] * system.fluid.mass,
+                                       fresh(self, system, rows, system.t, 2, 1)[:, 0], rtol=1e-9)
             checked["density"] += 1
 
-    monkeypatch.setattr(Coupler, "impose", checked_impose)
-    monkeypatch.setattr(Coupler, "after_density", checked_density)
+    monkeypatch.setattr(LayerConstraint, "impose", checked_impose)
+    monkeypatch.setattr(LayerConstraint, "after_density", checked_density)
     run_inprocess("sph-couette-transient", tmp_path, ["run.t_end=1.25e-3", "problem.times=[1.25e-3]",
                                                       "domains.fine.params.snapshots=0",
                                                       "domains.coarse.params.snapshots=0"])
     assert checked["impose"] > 60 + 16 and checked["density"] > 60 + 16    # both programs, every step
 
 
-def test_fast_and_interface_constraints_give_the_same_run(tmp_path):
-    args = ["run.t_end=0.0025", "problem.times=[0.0025]", "domains.fine.params.snapshots=0",
-            "domains.coarse.params.snapshots=0"]
-    fast = run_inprocess("sph-couette-transient", tmp_path / "a", args)
-    slow = run_inprocess("sph-couette-transient", tmp_path / "b", args + [
-        "domains.fine.params.fast_constraint=false", "domains.coarse.params.fast_constraint=false"])
-    for dom in ("fine", "coarse"):
-        assert fast[dom][f"l2_error_{dom}_t1"] == pytest.approx(slow[dom][f"l2_error_{dom}_t1"], rel=1e-9)
+def test_sph_needs_a_temporal_sampler_of_explicit_coupling(tmp_path):
+    with pytest.raises(ConfigError, match=r"fields\.state_coarse\.temporal: .*'extrapolate'.*'hold'"):
+        run_inprocess("sph-couette-transient", tmp_path, [
+            "run.t_end=1.25e-3", 'interfaces.hybrid.fields.state_coarse.temporal={kind="exact"}'])

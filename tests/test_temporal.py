@@ -105,7 +105,7 @@ def test_answer_is_final_once_the_horizon_is_committed(s, t):
 
 def test_from_config_and_bad_parameters():
     assert isinstance(temporal.from_config({"kind": "mean", "lower": 0.5}), temporal.Mean)
-    assert set(temporal.TEMPORAL) == {"exact", "mean", "linear", "gauss", "sum"}
+    assert set(temporal.TEMPORAL) == {"exact", "mean", "linear", "gauss", "sum", "hold", "extrapolate"}
     with pytest.raises(ConfigError, match="did you mean 'lower'"):
         temporal.from_config({"kind": "mean", "lowr": 0.5})
     with pytest.raises(ValueError, match="sigma must be > 0"):
@@ -114,3 +114,24 @@ def test_from_config_and_bad_parameters():
         temporal.Mean(lower=-1.0)
     with pytest.raises(ValueError, match=">= 0"):
         temporal.Exact(tol=float("nan"))
+
+
+def test_hold_and_extrapolate_against_the_formulas():
+    # Hold: the latest stamp held; Extrapolate: v1 + (t - s1) / (s1 - s0) (v1 - v0) from the latest two,
+    # exact for data linear in time; one frame, or t at the latest stamp: that frame alone
+    stamps = np.array([0.0, 0.5, 1.0])
+    values = 2.0 + 3.0 * stamps
+    assert used(temporal.Hold(), stamps, 1.3) == {1.0: 1.0}
+    for t in (1.0, 1.2, 1.5, 3.0):
+        idx, w = temporal.Extrapolate().weights(stamps, t)
+        assert float(w @ values[idx]) == pytest.approx(2.0 + 3.0 * t, rel=1e-14)
+    assert used(temporal.Extrapolate(), stamps, 1.0) == {1.0: 1.0}
+    assert used(temporal.Extrapolate(), stamps[:1], 0.7) == {0.0: 1.0}
+    a = (1.2 - 1.0) / (1.0 - 0.5)
+    assert used(temporal.Extrapolate(), stamps, 1.2) == {1.0: 1.0 + a, 0.5: -a}
+    for sampler in (temporal.Hold(), temporal.Extrapolate()):
+        assert sampler.lagged and sampler.span(2.0) == (-math.inf, 2.0) and sampler.horizon(2.0) == 2.0
+        with pytest.raises(SamplingError, match="no frame"):
+            sampler.weights(np.array([]), 1.0)
+    assert isinstance(temporal.from_config({"kind": "extrapolate"}), temporal.Extrapolate)
+    assert not temporal.Exact().lagged and not temporal.Linear().lagged

@@ -295,3 +295,138 @@ def test_operator_cache_keeps_one_entry_per_sampler():
 
     run_domains((sender, ()), (receiver, ()))
     assert len(calls) == 4 + 1
+
+
+def test_moving_query_points_go_through_the_prepared_sampler():
+    # one frame, fetched at query points that move every call: the operator is built for the first
+    # query only, the sampler prepared once, and every answer equals the operator's on the raw frame
+    hub, ops, preps = Hub(), [], []
+
+    class Counting(spatial.SphQuintic):
+        def operator(self, source, query):
+            ops.append(len(query))
+            return super().operator(source, query)
+
+        def prepare(self, source):
+            preps.append(len(source))
+            return super().prepare(source)
+
+    src = np.random.default_rng(2).random((400, 2))
+    vals = np.c_[np.sin(3 * src[:, 0]), src[:, 1]]
+
+    def sender():
+        u = Uniface("inproc://a/x", dim=2, hub=hub)
+        u.push("f", src, vals)
+        u.commit(0.0)
+        u.close()
+
+    def receiver():
+        u = Uniface("inproc://b/x", dim=2, hub=hub)
+        sampler, rng = Counting(0.2), np.random.default_rng(3)
+        for _ in range(5):
+            q = 0.2 + 0.6 * rng.random((30, 2))
+            got = u.fetch("f", q, 0.0, sampler, temporal.Exact())
+            again = u.fetch("f", q, 0.0, sampler, temporal.Exact())     # the same points: kept values
+            ref = spatial.SphQuintic(0.2).operator(src, q) @ vals
+            np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14)
+            np.testing.assert_array_equal(again, got)
+        u.close()
+
+    run_domains((sender, ()), (receiver, ()))
+    assert ops == [30] and preps == [400]
+
+
+def test_hold_and_extrapolate_read_the_frames_up_to_the_own_last_commit():
+    # both sides exchange at t = 0, 1, 2; the peer has run ahead and committed t = 3 too, but a fetch
+    # between 2 and 3 reads the frames of 1 and 2 only, whatever has arrived: v = 10 + 3 t
+    hub, got = Hub(), {}
+    pts = np.array([[0.0, 0.0], [1.0, 0.0]])
+
+    def ahead():
+        u = Uniface("inproc://a/x", dim=2, hub=hub)
+        for k in range(4):
+            u.push("v", pts, np.full(2, 10.0 + 3.0 * k))
+            u.commit(float(k))
+        u.close()
+
+    def behind():
+        u = Uniface("inproc://b/x", dim=2, hub=hub)
+        for k in range(3):
+            u.commit(float(k))
+        u.barrier(3.0)                                    # the frame of t = 3 has arrived
+        ex = spatial.Exact()
+        got["hold"] = u.fetch("v", pts, 2.5, ex, temporal.Hold())
+        got["extrapolate"] = u.fetch("v", pts, 2.5, ex, temporal.Extrapolate())
+        got["at_3"] = u.fetch("v", pts, 3.0, ex, temporal.Extrapolate())
+        u.close()
+
+    run_domains((ahead, ()), (behind, ()))
+    np.testing.assert_array_equal(got["hold"], [16.0, 16.0])
+    np.testing.assert_allclose(got["extrapolate"], [17.5, 17.5], rtol=1e-15)
+    np.testing.assert_allclose(got["at_3"], [19.0, 19.0], rtol=1e-15)   # extrapolated, not the frame of 3
+
+
+def test_periodic_box_samples_across_the_faces():
+    # a field periodic in x on [0, 2): the Gaussian average near the faces uses the images of the
+    # points near the opposite face, as the brute-force sum over explicit images does
+    hub, got = Hub(), {}
+    rng = np.random.default_rng(4)
+    src = rng.random((3000, 2)) * [2.0, 1.0]
+    vals = np.sin(np.pi * src[:, 0])
+    query = np.array([[0.01, 0.5], [1.99, 0.4], [1.0, 0.5], [0.05, 0.02]])
+    r, sigma = 0.2, 0.07
+
+    def sender():
+        u = Uniface("inproc://a/x", dim=2, hub=hub)
+        u.push("f", src, vals)
+        u.commit(0.0)
+        u.close()
+
+    def receiver():
+        u = Uniface("inproc://b/x", dim=2, hub=hub)
+        u.set_periodic((0.0, 0.0), (2.0, 1.0), (True, False))
+        sampler = spatial.Gaussian(r, sigma)
+        got["fixed"] = u.fetch("f", query, 0.0, sampler, temporal.Exact())
+        got["moved"] = u.fetch("f", query + [0.005, 0.0], 0.0, sampler, temporal.Exact())
+        with pytest.raises(ValueError, match="dimension 3, expected 2"):
+            u.set_periodic((0, 0, 0), (1, 1, 1), (True, True, True))
+        u.close()
+
+    run_domains((sender, ()), (receiver, ()))
+    images = np.concatenate([src, src + [2.0, 0.0], src - [2.0, 0.0]])
+    for q, out in ((query, got["fixed"]), (query + [0.005, 0.0], got["moved"])):
+        d2 = ((q[:, None, :] - images[None, :, :]) ** 2).sum(-1)
+        w = np.where(d2 < r * r, np.exp(-d2 / (2 * sigma ** 2)), 0.0)
+        np.testing.assert_allclose(out, (w @ np.tile(vals, 3)) / w.sum(1), rtol=1e-12)
+    one_sided = spatial.Gaussian(r, sigma).operator(src, query[:2]) @ vals     # without the images
+    assert np.all(np.abs(got["fixed"][:2]) < 0.1) and np.all(np.abs(one_sided) > 0.15)   # sin(pi x) ~ 0 at x = 0
+
+
+def test_commit_iterations_and_fetch_by_iteration():
+    # an implicit window repeated: (t, iteration) stamps, fetched by iteration; next_commit tells the
+    # receiver whether the peer repeats the window or has moved on; (t, iteration) must increase
+    hub, got = Hub(), {}
+    pts = np.zeros((1, 1))
+
+    def sender():
+        u = Uniface("inproc://a/x", dim=1, hub=hub)
+        for t, k in ((0.5, 1), (0.5, 2), (0.5, 3), (1.0, 1)):
+            u.push("g", pts, [10 * t + k])
+            u.commit(t, iteration=k)
+        with pytest.raises(ValueError, match=r"time 1 iteration 1 must be later than the last commit 1 iteration 1"):
+            u.commit(1.0, iteration=1)
+        with pytest.raises(ValueError, match="iteration must be an integer >= 0"):
+            u.commit(2.0, iteration=-1)
+        u.close()
+
+    def receiver():
+        u = Uniface("inproc://b/x", dim=1, hub=hub)
+        ex, sp = temporal.Exact(), spatial.Exact()
+        got["next"] = [u.next_commit(0.0), u.next_commit(0.5, 1), u.next_commit(0.5, 3)]
+        got["values"] = [u.fetch("g", pts, t, sp, ex, iteration=k)[0] for t, k in ((0.5, 2), (0.5, 3), (1.0, 1))]
+        got["raw"] = u.fetch_values("g", 0.5, iteration=1)[0]
+        u.close()
+
+    run_domains((sender, ()), (receiver, ()))
+    assert got["next"] == [(0.5, 1), (0.5, 2), (1.0, 1)]
+    assert got["values"] == [7.0, 8.0, 11.0] and got["raw"] == 6.0

@@ -1,5 +1,6 @@
 """Set up one SPH sub-domain from the case's [problem] and the domain's params: lattice, walls,
-initial velocities, engine box, time step."""
+initial velocities, engine box, time step, and for a coupled sub-domain its constraint and mass
+ledger (hybrid.py), handed to the system when it is made."""
 from __future__ import annotations
 
 import math
@@ -24,6 +25,7 @@ class Setup:
     n_total: int          # fluid + wall particles at t = 0 (all ranks): the next free id
     walls: list           # WallGroup per group (group index = type - 1)
     wall_names: list      # "bottom", "top", "cylinder"
+    constraint: object = None   # hybrid.LayerConstraint of a coupled sub-domain (None: single)
 
 
 def _spacings(problem: Problem, params: Params, walls_lo, walls_hi, region_lo, region_hi):
@@ -40,7 +42,9 @@ def _spacings(problem: Problem, params: Params, walls_lo, walls_hi, region_lo, r
 
 
 def build(problem: Problem, params: Params, comm=None, seed: int = 1, timeout: float = 120.0,
-          dt: float | None = None) -> Setup:
+          dt: float | None = None, links=None, where: str = "") -> Setup:
+    """links (hybrid.LayerConstraint's): the interfaces of a coupled sub-domain; a region that ends
+    inside the problem box gets its constraint from them."""
     dim = problem.dim
     box = np.asarray(problem.box, float)
     periodic = np.asarray(problem.periodic, bool)
@@ -135,6 +139,16 @@ def build(problem: Problem, params: Params, comm=None, seed: int = 1, timeout: f
                 raise ValueError(f"dt = {step:g} is {step / limit:.2g} times the {name} limit {limit:g} at spacing"
                                  f" h = {h:g}: explicit SPH is unstable there (measured: 2x runs, 4x does not);"
                                  " reduce dt, or set check_dt = false to try anyway")
-    system = SphSystem(comm, e_hi - e_lo, periodic, fluid, step, seed, origin=e_lo, timeout=timeout)
+    constraint = None
+    if region.coupled and links:
+        from .hybrid import LayerConstraint, MassLedger
+
+        ledger = MassLedger(region, sp, mass, problem.rho0, len(x_all))
+        constraint = LayerConstraint(region, links, where, ledger, rc, dim, problem.kT, params.pressure_correction,
+                                     params.push_band)
+    system = SphSystem(comm, e_hi - e_lo, periodic, fluid, step, seed, origin=e_lo, timeout=timeout,
+                       constraint=constraint)
     system.add(x_all, v_all, np.arange(len(x_all)), t_all)
-    return Setup(system, region, sp, rc, mass, step, n_fluid, len(x_all), walls, names)
+    if constraint is not None:
+        constraint.ledger.open(system)
+    return Setup(system, region, sp, rc, mass, step, n_fluid, len(x_all), walls, names, constraint)

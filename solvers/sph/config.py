@@ -100,10 +100,8 @@ class Params:
     # domain's density; "normal" = Gamma keeps its own (truncated) density and the normal component
     # of its pressure force on free particles is kept only when it pushes them away from c; "none"
     pressure_correction: Literal["density", "normal", "none"] = "density"
-    constraint_time: Literal["hold", "linear"] = "linear"   # peer data between exchanges: last, or extrapolated
     checkpoint_every: float | None = None   # single resolution: time between checkpoints (OUT/checkpoint.h5)
     restart: str | None = None          # single resolution: continue from this checkpoint file
-    fast_constraint: bool = True        # sph_quintic + exact samplers: interpolate on a grid per frame
     wall_layers: int | None = None      # default: enough for 2 rc
     snapshots: int = 1                  # particle snapshots written (the last at t_end)
     profile_bins: int = 40              # velocity profile bins written to fields.h5

@@ -24,7 +24,7 @@ from couplet.solvers.particles.health import StabilityError
 from . import analytic, checkpoint, output
 from .build import build
 from .config import Problem
-from .hybrid import Coupler, field_role
+from .hybrid import field_role
 from .physics import FLUID
 
 
@@ -35,7 +35,7 @@ def _links(ctx):
         for fname, cfg in ctx.fields(name).items():
             role = field_role(fname)
             if cfg.source == ctx.domain:
-                sends[fname] = (role, float(getattr(cfg.spatial, "r", 0.0)))
+                sends[fname] = role
             else:
                 receives[role] = (fname, cfg)
         links.append((uniface, sends, receives))
@@ -66,13 +66,14 @@ def run(ctx) -> dict:
     problem = p.problem
     where = f"{ctx.case.file}: domains.{ctx.domain}"
     t0 = time.time()
+    links = _links(ctx)
     try:
-        setup = build(problem, p, comm=ctx.comm, seed=ctx.run.seed, timeout=ctx.run.timeout)
+        setup = build(problem, p, comm=ctx.comm, seed=ctx.run.seed, timeout=ctx.run.timeout, links=links,
+                      where=where)
     except ValueError as exc:
         raise ConfigError(f"{where}.params: {exc}") from None
     sysm = setup.system
     total, per = _steps(ctx, setup.dt)
-    links = _links(ctx)
     coupled = setup.region.coupled
     if coupled and not links:
         raise ConfigError(f"{where}.params.region: the region ends inside the problem box, so this domain"
@@ -93,20 +94,14 @@ def run(ctx) -> dict:
             raise ConfigError(f"{where}.params.checkpoint_every = {p.checkpoint_every:g} must be a whole number"
                               f" of steps dt = {setup.dt:g}")
         every_ckpt = int(round(every_ckpt))
-    coupler = None
-    if coupled:
-        coupler = Coupler(setup, links, where, p.constraint_time, p.pressure_correction, p.push_band,
-                          p.fast_constraint)
-        sysm.classify = coupler.classify
+    coupling = setup.constraint
     sysm.start()
     t1 = time.time()
-    if coupler is not None:
-        coupler.exchange(0.0)
-        coupler.check_coverage()
-        coupler.install()
-        sysm.start()
-        sysm.impose_constraints()
-    rec = Recorder(ctx, problem, setup, coupler, total)
+    if coupling is not None:
+        coupling.exchange(sysm, 0.0)
+        coupling.check_coverage(sysm)
+        sysm.start()                   # again, with the other sub-domain's data on the constrained layer
+    rec = Recorder(ctx, problem, setup, coupling, total)
     first = 0
     if p.restart is not None:
         first = checkpoint.restore(p.restart, sysm, rec, ctx.run.seed, total, where)
@@ -123,8 +118,8 @@ def run(ctx) -> dict:
     t_loop = time.perf_counter()
     for n in range(first + 1, total + 1):
         sysm.step()
-        if coupler is not None and n % per == 0 and n < total:
-            coupler.exchange((n // per) * ctx.run.dt_comm)     # the next step's constraint uses it
+        if coupling is not None and n % per == 0 and n < total:
+            coupling.exchange(sysm, (n // per) * ctx.run.dt_comm)     # the next step's constraint uses it
         rec.sample(n)
         if every_ckpt and n % every_ckpt == 0:
             checkpoint.save(Path(ctx.out) / "checkpoint.h5", sysm, rec, ctx.run.seed)
@@ -283,8 +278,8 @@ class Recorder:
         n_fluid = int(round(self._sum(len(s.fluid_rows()))[0]))
         metrics[f"n_fluid_{dom}"] = n_fluid
         if self.coupler is not None:
-            self.coupler.n0 = self.s.n_fluid
-            led = self.coupler.ledger(n_fluid)
+            self.coupler.ledger.n0 = self.s.n_fluid
+            led = self.coupler.ledger.ledger(n_fluid)
             metrics["count_mismatch"] = abs(led["count_mismatch"])
             metrics["mass_balance_residual"] = abs(led["mass_balance_residual"])
             metrics[f"inserted_{dom}"] = led["inserted"]

@@ -1,30 +1,33 @@
 """One rank's SPH system on the shared particle engine: density pass, equation of state, force pass,
-velocity-Verlet steps, walls, body force, and a hook for particles whose velocity is imposed.
+velocity-Verlet steps, walls, body force, and a constraint for particles whose velocity is imposed.
 
 The engine works in three dimensions; a 2D system is a slab z in [0, 2 rc) that is not periodic in z,
 so its cell grid has two z-layers, every particle sits in the lower one at z = 0, and the half stencil
 never reaches a second image (the pair loop then visits exactly the 2D neighbours).
 
-Per step (kick-drift-kick; the dissipative and random forces see the half-step velocities):
+Per step (kick-drift-kick; the dissipative and random forces see the half-step velocities), with
+the methods of the constraint handed to the constructor (hybrid.LayerConstraint; None: every row is
+FLUID and nothing is imposed):
 
-    v += dt/2 a           own fluid particles in FLUID mode
-    hook `impose`         BUFFER rows get the imposed velocity at t + dt/2 (the velocity they drift with)
-    x += dt v             fluid and moving walls (x and y only in 2D)
-    hook `after_drift`    (multi-resolution: deletion and insertion)
+    v += dt/2 a                      own fluid particles in FLUID mode
+    constraint.impose(system, t)     BUFFER rows get the imposed velocity at t + dt/2 (they drift with it)
+    x += dt v                        fluid and moving walls (x and y only in 2D)
+    constraint.after_drift(system)   (multi-resolution: deletion and insertion)
     migrate, ghosts, sort by cell
-    hook `classify`       writes mode[:n] (FLUID / BUFFER) of every row, ghosts included
-    d_i = sum_j W_ij      pass 1, hook `after_density`, then the ghosts' densities from their owners
-                          (exchange_ghost_values)
-    p_i = p(m d_i)        Tait equation of state
-    f_i = sum_j F_ij      pass 2 (forces on walls are kept: they give the drag on a body); in 2D
-                          the z column of v carries the Morris numbers during the pass (physics.py);
-                          with the hook `truncation_normals` the "normal" pressure correction
-    v += dt/2 a           own fluid particles in FLUID mode
+    constraint.classify(system)      writes mode[:n] (FLUID / BUFFER) of every row, ghosts included
+    d_i = sum_j W_ij                 pass 1, constraint.after_density(system), then the ghosts'
+                                     densities from their owners (exchange_ghost_values)
+    p_i = p(m d_i)                   Tait equation of state
+    f_i = sum_j F_ij                 pass 2 (forces on walls are kept: they give the drag on a body); in
+                                     2D the z column of v carries the Morris numbers during the pass
+                                     (physics.py); where constraint.normals(system) gives normals, the
+                                     "normal" pressure correction
+    v += dt/2 a                      own fluid particles in FLUID mode
 
 Positions are relative to `origin` (the engine's box starts at 0); `physical(x)` adds it back.
 
-`layout` counts the changes of the rows' positions or order (drift, sort, add, restore; a hook that
-removes rows bumps it too): a hook may cache values computed at the rows while `layout` is unchanged.
+`layout` counts the changes of the rows' positions or order (drift, sort, add, restore; a constraint
+that removes rows bumps it too): values computed at the rows stay valid while `layout` is unchanged.
 """
 from __future__ import annotations
 
@@ -96,7 +99,7 @@ class SphSystem:
     """SPH particles of one domain on this rank (engine: Particles + Decomposition + pair loops)."""
 
     def __init__(self, comm, box, periodic, fluid: Fluid, dt: float, seed: int = 1, origin=None,
-                 timeout: float = 120.0):
+                 timeout: float = 120.0, constraint=None):
         self.fluid, self.dt, self.seed = fluid, float(dt), int(seed)
         dim = fluid.dim
         box = [float(b) for b in box]
@@ -134,12 +137,7 @@ class SphSystem:
         self.t = 0.0
         self.step_count = 0
         self.layout = 0                  # bumped whenever rows move or change order (see the module doc)
-        self.after_drift = None          # hook(system) after the drift (insertion, deletion)
-        self.classify = None             # hook(system): writes mode[:n] after the sort
-        self.impose = None               # hook(system, t): sets the velocities of the own BUFFER rows at t
-        self.truncation_normals = None   # hook(system) -> [n, 3] inward normals of BUFFER rows, 0 for
-                                         # others: the "normal" pressure correction in the force pass
-        self.after_density = None        # hook(system): may overwrite densities of BUFFER rows
+        self.constraint = constraint     # classify, impose, after_drift, after_density, normals (module doc)
 
     # ------------------------------------------------------------------ set-up
     @property
@@ -161,9 +159,12 @@ class SphSystem:
         self.layout += 1
 
     def start(self) -> None:
-        """Densities, pressures and forces of the initial state (call once after adding particles)."""
+        """Densities, pressures and forces of the current state, then the constrained velocities
+        (after adding particles; a coupled system again after its first exchange brought data)."""
         self._rebuild()
         self._forces()
+        if self.constraint is not None:
+            self.constraint.impose(self, self.t)
 
     def own_state(self):
         """The own particles of all ranks on rank 0 (None elsewhere), in row order (ranks in order):
@@ -198,24 +199,19 @@ class SphSystem:
         p, dt = self.p, self.dt
         n = p.n
         _kick(p.v, p.f, p.type, self.mode, p.wlocal, n, 1.0 / self.fluid.mass, self.g, 0.5 * dt, self.dim)
-        if self.impose is not None:                      # BUFFER rows drift with the peer's v(t + dt/2)
-            self.impose(self, self.t + 0.5 * dt)
+        if self.constraint is not None:                  # BUFFER rows drift with the peer's v(t + dt/2)
+            self.constraint.impose(self, self.t + 0.5 * dt)
         _drift(p.x, p.v, p.wlocal, n, dt, self.dim)      # BUFFER rows keep the velocity imposed last step
         self.layout += 1
         self.t += dt
         self.step_count += 1
-        if self.after_drift is not None:
-            self.after_drift(self)
+        if self.constraint is not None:
+            self.constraint.after_drift(self)
         self._rebuild()
         self._forces()
         n = p.n
         _kick(p.v, p.f, p.type, self.mode, p.wlocal, n, 1.0 / self.fluid.mass, self.g, 0.5 * dt, self.dim)
         # (BUFFER rows keep v(t + dt/2) until the next step imposes theirs: nothing reads them between)
-
-    def impose_constraints(self, t: float | None = None) -> None:
-        """The `impose` hook at time t (default: now) on the own BUFFER rows."""
-        if self.impose is not None:
-            self.impose(self, self.t if t is None else t)
 
     def _rebuild(self) -> None:
         """Own particles to their bricks, ghosts, sort by cell, densities and pressures."""
@@ -227,15 +223,15 @@ class SphSystem:
             self.d = np.zeros(p.capacity)
             self.pres = np.zeros(p.capacity)
             self.mode = np.zeros(p.capacity, np.int8)
-        if self.classify is None:
+        if self.constraint is None:
             self.mode[:n] = FLUID
         else:
-            self.classify(self)
+            self.constraint.classify(self)
         d = self.d
         d[:n] = self.w0
         self.engine.pair(_density_loop, (d,), (self.kind, self.fluid.rc, self.sigma), self.acc, zero=False)
-        if self.after_density is not None:
-            self.after_density(self)
+        if self.constraint is not None:
+            self.constraint.after_density(self)
         dec.exchange_ghost_values(p, d)      # ghosts get their owners' complete densities
         fl = self.fluid
         tait_pressure(d, fl.mass, fl.rho0, fl.p0, fl.gamma, fl.p_back, self.pres, n)
@@ -249,14 +245,14 @@ class SphSystem:
         if self.dim == 2 and fl.kT == 0:
             p.v[:n, 2] = c           # the z column of a 2D system carries the Morris numbers
             par = (self.kind, fl.rc, self.sigma, fl.eta, A, B, fl.beta_max - 1.0)
-            if self.truncation_normals is None:
+            nrm = None if self.constraint is None else self.constraint.normals(self)
+            if nrm is None:
                 self.engine.pair(_force_loop, (self.d, self.pres, p.v), par, self.acc)
             else:
-                nrm = self.truncation_normals(self)
                 self.engine.pair(_truncated_loop, (self.d, self.pres, p.v, nrm), par, self.acc)
             p.v[:n, 2] = 0.0
         else:
-            if self.truncation_normals is not None:
+            if self.constraint is not None and self.constraint.normals(self) is not None:
                 raise ValueError("pressure_correction = 'normal' is implemented for deterministic 2D SPH (kT = 0)")
             if self.carrier.shape[0] < p.capacity:
                 self.carrier = np.zeros(p.capacity)
