@@ -1,25 +1,107 @@
-"""Coupling-iteration acceleration for implicit (fixed-point) coupling, as in preCICE.
+"""Implicit (fixed-point) coupling, as in preCICE: accelerators, the stopping rule, checkpoints.
 
 Within a time window the coupled solvers define a fixed-point map x -> H(x) (e.g. interface
 temperature -> Dirichlet solve -> flux -> Neumann solve -> temperature). An accelerator turns the
-pair (x, fx = H(x)) of each iteration into the next x:
+pair (x, fx = H(x)) of each iteration into the next x; a ConvergenceMonitor says when to stop (and
+raises NotConverging on divergence, stagnation or too many iterations); a Checkpoint lets a
+participant repeat the window:
 
-    acc = Aitken(0.5)
-    acc.new_window()                  # at the start of every time window
-    while not acc.converged(x, fx, tol):
-        x = acc.update(x, fx)         # then fx = H(x) again
+    acc, cp = Aitken(0.5), Checkpoint(state, ["u", "t"])
+    acc.new_window(); cp.save()                   # at the start of every time window
+    monitor = ConvergenceMonitor("window 3", tol, max_iterations)
+    while not monitor.check(relative_residual(x, fx)):
+        x = acc.update(x, fx); cp.restore()       # then fx = H(x) again
 
-x and fx are 1D arrays of any (fixed) length. `converged` uses the relative l2 norm of the
-residual: ||fx - x||_2 <= tol * max(||fx||_2, 1e-300).
+The iterations travel over the Uniface as commit(t, iteration=k) / fetch(..., iteration=k), with
+next_commit telling the receiving side whether the peer repeats the window or has moved on.
+x and fx are 1D arrays of any (fixed) length.
 """
 from __future__ import annotations
 
+import copy
 import math
 from typing import ClassVar
 
 import numpy as np
 
+from .errors import CouplingError
+
 TINY = 1e-300
+
+
+class NotConverging(CouplingError):
+    """A coupling iteration diverged, stagnated or ran out of iterations."""
+
+
+def relative_residual(x, fx) -> float:
+    """||fx - x||_2 / max(||fx||_2, 1e-300): the measure a fixed-point iteration is stopped on."""
+    x, fx = _pair(x, fx)
+    return float(np.linalg.norm(fx - x) / max(np.linalg.norm(fx), TINY))
+
+
+class ConvergenceMonitor:
+    """measure_k <= tolerance stops an iteration; a measure that is not finite, grows `growth` times
+    over its best value, stagnates over `stall` iterations, or max_iterations raise NotConverging
+    (naming `what`, the iteration and the rule, plus `hint`)."""
+
+    def __init__(self, what: str, tolerance: float, max_iterations: int, stall: int = 10, growth: float = 1e4,
+                 hint: str = ""):
+        self.what, self.tolerance, self.max_iterations = what, float(tolerance), int(max_iterations)
+        self.stall, self.growth, self.hint = int(stall), float(growth), hint
+        self.history: list[float] = []
+
+    @property
+    def iterations(self) -> int:
+        return len(self.history)
+
+    def check(self, measure: float) -> bool:
+        """Record the measure of one more iteration; True when converged."""
+        m = float(measure)
+        self.history.append(m)
+        k = len(self.history)
+        tail = f" (tolerance {self.tolerance:g}){'; ' + self.hint if self.hint else ''}"
+        if not math.isfinite(m):
+            raise NotConverging(f"{self.what}: the convergence measure is {m} at iteration {k}{tail}")
+        if m <= self.tolerance:
+            return True
+        best = min(self.history)
+        if m > self.growth * best and k > 1:
+            raise NotConverging(f"{self.what}: diverged: measure {m:.3e} at iteration {k}, {m / best:.1e} times"
+                                f" its best value {best:.3e}{tail}")
+        if k > self.stall and m >= (1.0 - 1e-3) * self.history[k - 1 - self.stall]:
+            raise NotConverging(f"{self.what}: stagnated: measure {m:.3e} at iteration {k} is no smaller than"
+                                f" {self.stall} iterations before ({self.history[k - 1 - self.stall]:.3e}){tail}")
+        if k >= self.max_iterations:
+            raise NotConverging(f"{self.what}: not converged after {k} iterations (max_iterations): measure"
+                                f" {m:.3e}{tail}")
+        return False
+
+
+class Checkpoint:
+    """Snapshot of attributes `names` of `state` (deep copies), restorable any number of times: save at
+    the start of a window, restore before each repetition."""
+
+    def __init__(self, state, names: tuple[str, ...] | list[str]):
+        self.state, self.names = state, tuple(names)
+        for name in self.names:
+            if not hasattr(state, name):
+                raise AttributeError(f"Checkpoint: {type(state).__name__} has no attribute {name!r}")
+        self._saved: dict | None = None
+
+    def save(self) -> None:
+        self._saved = {n: copy.deepcopy(getattr(self.state, n)) for n in self.names}
+
+    def restore(self) -> None:
+        if self._saved is None:
+            raise RuntimeError("Checkpoint.restore() before save()")
+        for name, value in self._saved.items():
+            setattr(self.state, name, copy.deepcopy(value))
+
+    @property
+    def saved(self) -> dict:
+        if self._saved is None:
+            raise RuntimeError("Checkpoint: nothing saved yet")
+        return self._saved
 
 
 def _omega(name: str, value) -> float:
@@ -38,7 +120,7 @@ def _pair(x, fx):
 
 
 class Accelerator:
-    """Base class: constant under-relaxation hooks, the window reset and the convergence test."""
+    """Base class: the window reset and the update."""
 
     kind: ClassVar[str] = ""
 
@@ -47,12 +129,6 @@ class Accelerator:
 
     def update(self, x, fx) -> np.ndarray:
         raise NotImplementedError
-
-    @staticmethod
-    def converged(x, fx, tol: float) -> bool:
-        """True if ||fx - x||_2 <= tol * max(||fx||_2, 1e-300) (relative l2 residual)."""
-        x, fx = _pair(x, fx)
-        return bool(np.linalg.norm(fx - x) <= tol * max(np.linalg.norm(fx), TINY))
 
     def __repr__(self):
         params = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))

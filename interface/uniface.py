@@ -243,8 +243,8 @@ class Uniface:
 
     def _wait(self, horizon: float, t: float, what: str, frames_only: bool = False,
               iteration: int = 0) -> tuple[list[int], float]:
-        """Block until every needed peer covers `horizon` (its commit (horizon, iteration) or a later
-        one, where iteration > 0); return the needed peers and their common cover."""
+        """Block until every needed peer covers `horizon` (and, where iteration > 0, has committed that
+        iteration at t or any commit after t); return the needed peers and their common cover."""
         t_start = time.perf_counter()
         deadline, backoff = t_start + self.timeout, Backoff()
         while True:
@@ -252,8 +252,8 @@ class Uniface:
             needed = [p for p in range(self._ep.remote_size)
                       if spans_meet(self._peer_send_spans.get(p), self._recv_spans, t)]
             covered = self._covered(frames_only or iteration > 0)
-            missing = [p for p in needed if covered[p] < horizon or (
-                iteration > 0 and covered[p] == horizon and self._peer_last_iteration[p] < iteration)]
+            missing = [p for p in needed if covered[p] < horizon or (   # a commit after t ends t's iterations
+                iteration > 0 and covered[p] <= t and self._peer_last_iteration[p] < iteration)]
             if not missing:
                 self.seconds["wait"] += time.perf_counter() - t_start
                 return needed, (min(covered[p] for p in needed) if needed else math.inf)

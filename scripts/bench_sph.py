@@ -19,7 +19,7 @@ This script should be merged into scripts/bench_particles.py (the engine's bench
     python scripts/bench_sph.py --coupling sph-couette-transient [--set run.t_end=0.05]
 
 profiles a coupled case instead: one MPMD job as `couplet run` starts it, each program under probes
-that time the per-step parts of the SPH system and of the Coupler in the main thread's CPU time
+that time the per-step parts of the SPH system and of its LayerConstraint in the main thread's CPU time
 (time.thread_time: the interface's progress thread and sleeps while waiting are not charged; a probe
 costs about 1 us), printed as ms per step of that program (parts nest: `step` contains the others).
 """

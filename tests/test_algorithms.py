@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from couplet.interface.algorithms import ALGORITHMS, IQNILS, Aitken, FixedRelaxation
+from couplet.interface.algorithms import (ALGORITHMS, IQNILS, Aitken, Checkpoint, ConvergenceMonitor, FixedRelaxation,
+                                         NotConverging, relative_residual)
 
 
 def problem(n, seed=0, lo=-0.99, hi=0.9):
@@ -21,7 +22,7 @@ def iterate(acc, a, b, tol=1e-10, x0=None, maxit=5000):
     acc.new_window()
     for k in range(maxit):
         fx = a @ x + b
-        if acc.converged(x, fx, tol):
+        if relative_residual(x, fx) <= tol:
             return k, fx
         x = acc.update(x, fx)
     raise AssertionError(f"{acc!r} did not converge in {maxit} iterations")
@@ -83,9 +84,47 @@ def test_iqn_ils_filters_dependent_columns():
 
 def test_convergence_measure_is_relative_l2():
     x, fx = np.array([1.0, 1.0]), np.array([1.0, 1.0 + 1e-6])
-    assert FixedRelaxation(1.0).converged(x, fx, 1e-6)
-    assert not FixedRelaxation(1.0).converged(x, fx, 1e-7)
-    assert IQNILS().converged(np.zeros(3), np.zeros(3), 1e-12)  # zero data: converged, no 0/0
+    assert relative_residual(x, fx) == pytest.approx(1e-6 / np.hypot(1.0, 1.0 + 1e-6), rel=1e-9)
+    assert ConvergenceMonitor("w", 1e-6, 5).check(relative_residual(x, fx))
+    assert not ConvergenceMonitor("w", 1e-7, 5).check(relative_residual(x, fx))
+    assert relative_residual(np.zeros(3), np.zeros(3)) == 0.0   # zero data: converged, no 0/0
+
+
+def test_checkpoint_restores_deep_copies():
+    class State:
+        u = np.zeros(3)
+        t = 0.0
+    s = State()
+    cp = Checkpoint(s, ["u", "t"])
+    cp.save()
+    s.u[:] = 5.0
+    s.t = 1.0
+    cp.restore()
+    assert s.t == 0.0 and not s.u.any()
+    s.u[0] = 1.0
+    cp.restore()                           # restorable again: the saved copy was not aliased
+    assert not s.u.any()
+    with pytest.raises(AttributeError):
+        Checkpoint(s, ["v"])
+
+
+def test_convergence_monitor_stops_every_bad_iteration():
+    m = ConvergenceMonitor("case X: method", 1e-6, 50)
+    assert not m.check(1.0) and m.check(1e-7) and m.iterations == 2
+    with pytest.raises(NotConverging, match="case X: method: diverged.*iteration 3"):
+        m = ConvergenceMonitor("case X: method", 1e-6, 50)
+        for v in (1.0, 10.0, 1e5):
+            m.check(v)
+    with pytest.raises(NotConverging, match="stagnated.*iteration 11"):
+        m = ConvergenceMonitor("case X: method", 1e-6, 50)
+        for _ in range(20):
+            m.check(0.5)
+    with pytest.raises(NotConverging, match="not converged after 5 iterations"):
+        m = ConvergenceMonitor("case X: method", 1e-6, 5)
+        for k in range(5):
+            m.check(0.5 ** k)
+    with pytest.raises(NotConverging, match="nan"):
+        ConvergenceMonitor("case X: method", 1e-6, 5).check(float("nan"))
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.5, 1.5, float("nan")])

@@ -2,7 +2,7 @@
 import pytest
 
 from couplet.interface.errors import ConfigError
-from couplet.solvers.fem.coupling import NotConverging
+from couplet.interface.algorithms import NotConverging
 from couplet.run.twin import run_inprocess
 
 pytest.importorskip("couplet.interface.algorithms")

@@ -4,7 +4,6 @@ import pytest
 
 from couplet.run.case import from_dict, load_case
 from couplet.interface.errors import ConfigError
-from couplet.solvers.fem.coupling import Checkpoint, ConvergenceMonitor, NotConverging
 from couplet.solvers.fem.expr import Expression, ExpressionError
 from couplet.solvers.fem.mesh import rectangle
 from couplet.solvers.fem.problem import BC, Discretization, ScalarFEM, ThetaStepper, solve_steady
@@ -122,43 +121,6 @@ def test_expressions_are_checked():
                      ("x +", "cannot parse"), ("[x]", "List")]:
         with pytest.raises(ExpressionError, match=msg):
             Expression(bad, {"alpha": 1.0})
-
-
-def test_checkpoint_restores_deep_copies():
-    class State:
-        u = np.zeros(3)
-        t = 0.0
-    s = State()
-    cp = Checkpoint(s, ["u", "t"])
-    cp.save()
-    s.u[:] = 5.0
-    s.t = 1.0
-    cp.restore()
-    assert s.t == 0.0 and not s.u.any()
-    s.u[0] = 1.0
-    cp.restore()                           # restorable again: the saved copy was not aliased
-    assert not s.u.any()
-    with pytest.raises(AttributeError):
-        Checkpoint(s, ["v"])
-
-
-def test_convergence_monitor_stops_every_bad_iteration():
-    m = ConvergenceMonitor("case X: method", 1e-6, 50)
-    assert not m.check(1.0) and m.check(1e-7) and m.iterations == 2
-    with pytest.raises(NotConverging, match="case X: method: diverged.*iteration 3"):
-        m = ConvergenceMonitor("case X: method", 1e-6, 50)
-        for v in (1.0, 10.0, 1e5):
-            m.check(v)
-    with pytest.raises(NotConverging, match="stagnated.*iteration 11"):
-        m = ConvergenceMonitor("case X: method", 1e-6, 50)
-        for _ in range(20):
-            m.check(0.5)
-    with pytest.raises(NotConverging, match="not converged after 5 iterations"):
-        m = ConvergenceMonitor("case X: method", 1e-6, 5)
-        for k in range(5):
-            m.check(0.5 ** k)
-    with pytest.raises(NotConverging, match="nan"):
-        ConvergenceMonitor("case X: method", 1e-6, 5).check(float("nan"))
 
 
 SINGLE = {

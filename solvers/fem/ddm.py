@@ -22,6 +22,8 @@ larger of the jump of u and the imbalance of the fluxes across the interface.
 
 multiplicative: left solves, then right with left's new data (Gauss-Seidel); additive: both at once (Jacobi).
 Each iteration ends with an exchange of the two sides' measures, so both stop at the same iteration.
+A steady problem: every commit is stamped t = 0, iteration 2i - 1 (the data of iteration i) and 2i (its
+measure).
 """
 from __future__ import annotations
 
@@ -31,7 +33,9 @@ import numpy as np
 import skfem
 from scipy.spatial import cKDTree
 
-from .coupling import ConvergenceMonitor, Link
+from couplet.interface.algorithms import ConvergenceMonitor
+
+from .exchange import Exchange
 from .expr import Expression
 from .mesh import rectangle
 from .problem import BC, DirichletSolve, Discretization, ScalarFEM, laplace, load, solve_steady
@@ -155,14 +159,14 @@ def compare(sub: SubDomain, u: np.ndarray, ref_fem: ScalarFEM, ref_u: np.ndarray
     return float(np.max(np.abs(u - ref_u[idx])))
 
 
-def _exchange_measure(link: Link, side: str, m: float) -> float:
+def _exchange_measure(link: Exchange, side: str, m: float, i: int) -> float:
+    """Both sides' measures of iteration i (commit 2i): the larger."""
     link.push_scalar(f"measure_{side}", m)
-    link.send()
-    link.next()
-    return max(m, link.scalar(f"measure_{OTHER[side]}"))
+    link.commit(0.0, 2 * i)
+    return max(m, link.scalar(f"measure_{OTHER[side]}", 0.0, 2 * i))
 
 
-def schwarz(sub: SubDomain, link: Link, method: str, monitor: ConvergenceMonitor) -> np.ndarray:
+def schwarz(sub: SubDomain, link: Exchange, method: str, monitor: ConvergenceMonitor) -> np.ndarray:
     """Overlapping Schwarz iteration of this side; returns the converged sub-domain solution."""
     side, peer = sub.side, OTHER[sub.side]
     first = side == "left" or method == "additive"
@@ -172,19 +176,21 @@ def schwarz(sub: SubDomain, link: Link, method: str, monitor: ConvergenceMonitor
     g = np.zeros(sub.gamma_dofs.size)
     dg = g.copy()
     s_peer = None
+    i = 0
 
     def receive():
-        link.next()
-        return link.fetch(f"u_{peer}", sub.gamma_pts), link.fetch(f"s_{peer}", sub.gamma_pts)
+        return (link.fetch(f"u_{peer}", sub.gamma_pts, 0.0, 2 * i - 1),
+                link.fetch(f"s_{peer}", sub.gamma_pts, 0.0, 2 * i - 1))
 
     while True:
+        i += 1
         if not first:
             g_new, s_peer = receive()
             dg, g = g_new - g, g_new
         u = sub.solve_dirichlet(g)
         link.push(f"u_{side}", q_pts, u[q_dofs])
         link.push(f"s_{side}", q_pts, (K_out @ u - F_out)[q_dofs])
-        link.send()
+        link.commit(0.0, 2 * i - 1)
         if first:
             g_new, s_peer = receive()
             dg = g_new - g
@@ -193,13 +199,13 @@ def schwarz(sub: SubDomain, link: Link, method: str, monitor: ConvergenceMonitor
         scale = max(float(np.max(np.abs(u))), 1e-300)
         m = max(float(np.max(np.abs(dg), initial=0.0)) / scale,
                 float(np.max(np.abs(resid), initial=0.0)) * sub.length / scale)
-        if monitor.check(_exchange_measure(link, side, m)):
+        if monitor.check(_exchange_measure(link, side, m, i)):
             return u
         if first:
             g = g_new
 
 
-def robin(sub: SubDomain, link: Link, method: str, gammas: tuple[float, float],
+def robin(sub: SubDomain, link: Exchange, method: str, gammas: tuple[float, float],
           monitor: ConvergenceMonitor) -> np.ndarray:
     """Robin-Robin iteration of this side; returns the converged sub-domain solution."""
     side, peer = sub.side, OTHER[sub.side]
@@ -209,12 +215,13 @@ def robin(sub: SubDomain, link: Link, method: str, gammas: tuple[float, float],
     dofs, pts = sub.gamma_dofs, sub.gamma_pts
     rho = np.zeros(dofs.size)
     peer_u = peer_q = None
+    i = 0
 
     def receive():
-        link.next()
-        return (link.fetch(f"robin_{peer}", pts), link.fetch(f"trace_{peer}", pts), link.fetch(f"flux_{peer}", pts))
+        return tuple(link.fetch(f"{f}_{peer}", pts, 0.0, 2 * i - 1) for f in ("robin", "trace", "flux"))
 
     while True:
+        i += 1
         if not first:
             rho, peer_u, peer_q = receive()
         u = sub.solve_robin(rho)
@@ -223,14 +230,14 @@ def robin(sub: SubDomain, link: Link, method: str, gammas: tuple[float, float],
         link.push(f"robin_{side}", pts, -rho + total * trace)
         link.push(f"trace_{side}", pts, trace)
         link.push(f"flux_{side}", pts, q)
-        link.send()
+        link.commit(0.0, 2 * i - 1)
         if first:
             rho_next, peer_u, peer_q = receive()
         inner = sub.gamma_inner
         scale = max(float(np.max(np.abs(u))), 1e-300)
         m = max(float(np.max(np.abs(trace - peer_u)[inner], initial=0.0)) / scale,
                 float(np.max(np.abs(q + peer_q)[inner], initial=0.0)) * sub.length / scale)
-        if monitor.check(_exchange_measure(link, side, m)):
+        if monitor.check(_exchange_measure(link, side, m, i)):
             return u
         if first:
             rho = rho_next

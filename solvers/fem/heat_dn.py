@@ -6,11 +6,14 @@ outward normal is the opposite one) and returns its interface temperature (field
 fixed-point map is T -> H(T) = Neumann(Dirichlet(T)); the Dirichlet participant drives the iteration with
 an accelerator from couplet.interface.algorithms ("fixed" | "aitken" | "iqn-ils") and decides convergence.
 
-Protocol over one interface (stamps: message counters, see coupling.Link). Every Dirichlet message holds
-`heat_flux` and the scalar `converged`: 1 = the Neumann side's last solve is accepted (and this flux
-starts the next window), 0 = repeat the window with this flux. The Neumann side answers each flux with
-`temperature`. After the last window the Dirichlet side sends one closing message with converged = 1.
-Both participants roll back to their window checkpoint (coupling.Checkpoint) before each repetition.
+Protocol over one interface: the Dirichlet side commits iteration k of the window ending at t as
+commit(t, iteration=k) (k = 1, 2, ... in each window); the Neumann side learns the next stamp with
+next_commit and answers with the same stamp. Every Dirichlet message holds `heat_flux` and the scalar
+`converged`: 1 = the Neumann side's last solve is accepted (and this flux starts the next window), 0 =
+repeat the window with this flux. The Neumann side answers each flux with `temperature`. After the last
+window the Dirichlet side sends one closing message (the last window's t, next iteration) with
+converged = 1. The Neumann side rolls back to its window checkpoint (interface.algorithms.Checkpoint)
+before each repetition; the Dirichlet side stops on interface.algorithms.ConvergenceMonitor.
 """
 from __future__ import annotations
 
@@ -20,7 +23,9 @@ import numpy as np
 
 from couplet.interface.errors import ConfigError
 
-from .coupling import Checkpoint, ConvergenceMonitor, Link
+from couplet.interface.algorithms import Checkpoint, ConvergenceMonitor, relative_residual
+
+from .exchange import Exchange
 from .expr import Expression
 from .mesh import rectangle
 from .problem import BC, Discretization, ScalarFEM, ThetaStepper
@@ -87,7 +92,7 @@ def _windows(ctx, p, where) -> tuple[float, int]:
     return window, n
 
 
-def run_participant(ctx, link: Link, where: str) -> dict:
+def run_participant(ctx, link: Exchange, where: str) -> dict:
     p = ctx.params
     dt, windows = _windows(ctx, p, where)
     part = Participant(p, dt)
@@ -103,31 +108,32 @@ def run_participant(ctx, link: Link, where: str) -> dict:
     return _neumann(ctx, link, part, windows)
 
 
-def _dirichlet(ctx, link: Link, part: Participant, windows: int) -> dict:
+def _dirichlet(ctx, link: Exchange, part: Participant, windows: int) -> dict:
     c = ctx.params.coupling
     acc = make_accelerator(c)
     x = part.u[part.dofs].copy()              # interface temperature guess: the initial trace
     iterations, max_error = [], part.error()
     accepted = 1.0
+    t_w = k = 0
     for w in range(1, windows + 1):
         acc.new_window()
+        t_w = part.t + part.stepper.dt            # the window's end: the stamp of its iterations
         monitor = ConvergenceMonitor(f"case {ctx.case.name}: domain {ctx.domain}: Dirichlet-Neumann with"
-                                     f" {c.acceleration}, window {w} (t = {part.t + part.stepper.dt:g})",
+                                     f" {c.acceleration}, window {w} (t = {t_w:g})",
                                      c.tolerance, c.max_iterations, stall=25)
+        k = 0
         while True:
+            k += 1
             u1 = part.solve(x)
             link.push("heat_flux", part.trace_points, part.flux(u1, x))
             link.push_scalar("converged", accepted)
-            link.send()
-            link.next()
-            fx = link.fetch("temperature", part.points)
-            measure = float(np.linalg.norm(fx - x) / max(np.linalg.norm(fx), 1e-300))
-            if acc.converged(x, fx, c.tolerance):
-                monitor.history.append(measure)
+            link.commit(t_w, k)
+            fx = link.fetch("temperature", part.points, t_w, k)
+            if monitor.check(relative_residual(x, fx)):
                 break
-            monitor.check(measure)
             x = acc.update(x, fx)
             accepted = 0.0
+        link.uniface.forget(part.t)               # the window before is done with
         iterations.append(monitor.iterations)
         part.u, part.t = u1, part.t + part.stepper.dt
         x = fx.copy()
@@ -136,18 +142,22 @@ def _dirichlet(ctx, link: Link, part: Participant, windows: int) -> dict:
         ctx.progress(part.t, w)
     link.push("heat_flux", part.trace_points, np.zeros(part.trace_dofs.size))   # closing message
     link.push_scalar("converged", 1.0)
-    link.send()
+    link.commit(t_w, k + 1)
     return _metrics(part, iterations, max_error)
 
 
-def _neumann(ctx, link: Link, part: Participant, windows: int) -> dict:
+def _neumann(ctx, link: Exchange, part: Participant, windows: int) -> dict:
     cp = Checkpoint(part, ["u", "t"])
     cp.save()
     iterations, max_error, solves = [], part.error(), 0
     pending = None
+    t, k = 0.0, 0
     while True:
-        link.next()
-        accepted = link.scalar("converged") == 1.0
+        t_next, k = link.uniface.next_commit(t, k)    # the same window again, or the next one
+        if t_next > t:
+            link.uniface.forget(t)
+        t = t_next
+        accepted = link.scalar("converged", t, k) == 1.0
         if accepted and pending is not None:
             part.u, part.t = pending, part.t + part.stepper.dt
             cp.save()
@@ -159,13 +169,13 @@ def _neumann(ctx, link: Link, part: Participant, windows: int) -> dict:
                 break
         else:
             cp.restore()
-        q = link.fetch("heat_flux", part.trace_points)
+        q = link.fetch("heat_flux", part.trace_points, t, k)
         data = np.zeros(part.trace_dofs.size)
         data[:] = -q                         # outward normal of the Neumann side is the opposite one
         pending = part.solve(data)
         solves += 1
         link.push("temperature", part.trace_points, pending[part.trace_dofs])
-        link.send()
+        link.commit(t, k)
     return _metrics(part, iterations, max_error)
 
 

@@ -13,7 +13,9 @@ import numpy as np
 from couplet.solvers.common.params import as_dict
 from couplet.interface.errors import ConfigError
 
-from .coupling import ConvergenceMonitor, Link
+from couplet.interface.algorithms import ConvergenceMonitor
+
+from .exchange import Exchange
 from .expr import Expression
 from .mesh import rectangle
 from .problem import BC, Discretization, ScalarFEM, ThetaStepper, solve_steady
@@ -31,10 +33,10 @@ def run(ctx) -> dict:
     peer = _peer(ctx, uniface, where)
     _check_agree(ctx, peer, where)
     if role in ("schwarz", "robin"):
-        return run_split(ctx, Link(uniface, fields), peer, where)
+        return run_split(ctx, Exchange(uniface, fields), peer, where)
     from .heat_dn import run_participant
 
-    return run_participant(ctx, Link(uniface, fields), where)
+    return run_participant(ctx, Exchange(uniface, fields), where)
 
 
 def _interface(ctx, where):
@@ -145,7 +147,7 @@ def run_single(ctx) -> dict:
     return metrics
 
 
-def run_split(ctx, link: Link, peer: str, where: str) -> dict:
+def run_split(ctx, link: Exchange, peer: str, where: str) -> dict:
     from .ddm import Split, SubDomain, compare, robin, schwarz, single_domain
 
     p = ctx.params

@@ -2,7 +2,7 @@
 
 The case's [problem] table says which flow (couette, poiseuille, perturbation, cylinder, periodic)
 and fluid; the domain's params say the resolution, time step and region. A domain whose region ends
-inside the problem box is a coupled sub-domain (hybrid.Coupler): every run.dt_comm it pushes its
+inside the problem box is a coupled sub-domain (hybrid.LayerConstraint, built with the system): every run.dt_comm it pushes its
 free particles' velocity (and density) and commits, and between exchanges its constrained layer
 follows the other domain's last data. run.dt_comm must be a whole number of this domain's steps.
 
