@@ -313,9 +313,9 @@ class Uniface:
     def _sample(self, name, key, frames, query, spatial, vals, parts):
         """The frames' values at the query. A frame set's first query gets the sampling operator, kept
         while that query comes back (fixed points: one mat-vec per fetch). Other queries (points that
-        move) go through the sampler prepared once on the frames' points, and each frame's values at
-        the last few queries are kept, so a fetch at the same points and another time only recombines
-        them. parts: (weight, frames, values) per stamp of the group."""
+        move) go through the sampler prepared once on the frames' points; a frame's values at the last
+        few queries are kept, so a fetch at the same points and another time only recombines them.
+        vals: the group's blend of values; parts: (weight, frames, values) per stamp of the group."""
         cache = self._cache.setdefault(name, OrderedDict())
         ckey = (key, id(spatial))
         entry = cache.get(ckey)
@@ -344,17 +344,17 @@ class Uniface:
         else:
             slot = moving.pop(at)
         moving.append(slot)
+        if len(parts) > 1:          # several stamps on these points: one evaluation of their blend
+            return entry["prepared"](query, vals if index is None else vals[index])
         results = slot[1]
-        out = None
-        for w, fs, v in parts:
-            rkey = tuple(id(f.values) for f in fs)
-            hit = results.get(rkey)
-            if hit is None:
-                hit = results[rkey] = (fs, entry["prepared"](query, v if index is None else v[index]))
-            out = w * hit[1] if out is None else out + w * hit[1]
-        for rkey in list(results)[:-4]:
-            del results[rkey]
-        return out
+        w, fs, v = parts[0]
+        rkey = tuple(id(f.values) for f in fs)
+        hit = results.get(rkey)
+        if hit is None:
+            hit = results[rkey] = (fs, entry["prepared"](query, v if index is None else v[index]))
+            for old in list(results)[:-4]:
+                del results[old]
+        return w * hit[1]
 
     def fetch_points(self, name: str, t: float, temporal: TemporalSampler | None = None,
                      iteration: int = 0) -> np.ndarray:

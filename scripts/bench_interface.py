@@ -8,8 +8,10 @@ figures: nearest + exact, Gaussian (r = 2.5, ~65 neighbours) + exact, Gaussian +
 moving average (r = 2) + exact. The receiver waits with barrier(t) before each timed fetch, so fetch
 time excludes waiting for the sender. Reported (medians over the steps): push and commit ns/point
 (sender); fetch ns/point cold (a new sampler object each step, so the neighbour search and weights are
-redone: what MUI pays on every fetch) and warm (the same sampler and unmoved points: the cached
-operator is reused); and ms per coupling step. An untimed first pass takes the one-off costs of a
+redone: what MUI pays on every fetch), warm (the same sampler and unmoved points: the cached
+operator is reused) and moving (the same sampler at query points shifted anew every step, as particles
+fetching at their own positions: the sampler prepared once on the frame's points); and ms per
+coupling step. An untimed first pass takes the one-off costs of a
 fresh process (loading compiled kernels, first touch of memory).
 """
 from __future__ import annotations
@@ -61,7 +63,8 @@ def program(role: str, sizes: list[int], steps: int, out: Path) -> None:
         pts = lattice(n)
         query = pts + 0.25
         sp, tp = samplers(name, 1.0)
-        push, commit, cold, warm, step_ms = [], [], [], [], []
+        push, commit, cold, warm, moving, step_ms = [], [], [], [], [], []
+        rng = np.random.default_rng(0)
         for k in range(n_steps + 10):   # 10 frames before timing, for the mean window
             t += 1.0
             t0 = time.perf_counter()
@@ -83,8 +86,13 @@ def program(role: str, sizes: list[int], steps: int, out: Path) -> None:
                     b = time.perf_counter()
                     link.fetch("f", query, t, sp, tp)                 # same sampler, points unmoved
                     c = time.perf_counter()
+                    moved = query + 0.05 * rng.standard_normal(query.shape)   # points that move every step
+                    d = time.perf_counter()
+                    link.fetch("f", moved, t, sp, tp)
+                    e = time.perf_counter()
                     cold.append(b - a)
                     warm.append(c - b)
+                    moving.append(e - d)
                 link.forget(t - 12.0)
                 link.commit(t)
             step_ms.append(1e3 * (time.perf_counter() - t0))
@@ -94,7 +102,8 @@ def program(role: str, sizes: list[int], steps: int, out: Path) -> None:
                        commit_ns=1e9 * float(np.median(commit[10:])) / len(pts))
         else:
             row.update(fetch_cold_ns=1e9 * float(np.median(cold[1:])) / len(pts),
-                       fetch_warm_ns=1e9 * float(np.median(warm[1:])) / len(pts))
+                       fetch_warm_ns=1e9 * float(np.median(warm[1:])) / len(pts),
+                       fetch_moving_ns=1e9 * float(np.median(moving[1:])) / len(pts))
         if keep:
             results.append(row)
     out.mkdir(parents=True, exist_ok=True)
@@ -123,9 +132,10 @@ def main() -> None:
     recv = json.loads((work / "recv.json").read_text())
     rows = []
     print(f"{'N':>7} {'sampler':>21} {'push':>7} {'commit':>7} {'fetch cold':>11} {'fetch warm':>11}"
-          f" {'step ms':>8} | {'MUI push':>8} {'MUI fetch':>9} {'fetch x MUI cold/warm':>22}")
+          f" {'moving':>8} {'mov/warm':>8} {'step ms':>8} | {'MUI push':>8} {'MUI fetch':>9} {'fetch x MUI cold/warm':>22}")
     for s, r in zip(send, recv):
         row = {**s, **{k: v for k, v in r.items() if "fetch" in k}, "recv_step_ms": r["step_ms"]}
+        row["moving_over_warm"] = row["fetch_moving_ns"] / row["fetch_warm_ns"]
         mui = MUI.get((row["N"], row["sampler"]))
         if mui:
             row["mui_push_ns"], row["mui_fetch_ns"] = mui
@@ -134,11 +144,13 @@ def main() -> None:
             row["fetch_speedup_vs_mui_warm"] = mui[1] / row["fetch_warm_ns"]
         rows.append(row)
         print(f"{row['N']:>7} {row['sampler']:>21} {row['push_ns']:7.1f} {row['commit_ns']:7.1f}"
-              f" {row['fetch_cold_ns']:11.1f} {row['fetch_warm_ns']:11.1f} {row['recv_step_ms']:8.2f} | "
+              f" {row['fetch_cold_ns']:11.1f} {row['fetch_warm_ns']:11.1f} {row['fetch_moving_ns']:8.1f}"
+              f" {row['moving_over_warm']:8.2f} {row['recv_step_ms']:8.2f} | "
               + (f"{mui[0]:8d} {mui[1]:9d} {row['fetch_speedup_vs_mui_cold']:12.1f}x /{row['fetch_speedup_vs_mui_warm']:6.1f}x"
                  if mui else ""))
     print("ns per point (medians); push + commit on the sender, fetch on the receiver;"
-          " cold: a new sampler each fetch (search redone, as MUI), warm: cached operator")
+          " cold: a new sampler each fetch (search redone, as MUI), warm: cached operator,"
+          " moving: query points moved every fetch (prepared sampler)")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps({"rows": rows, "mui_reference": "REFERENCE.md, MUI b130c7a"}, indent=1))
     print(f"wrote {args.out}")
