@@ -32,9 +32,11 @@ class FrameLog:
         self.memory = memory
         self._stamps: dict[tuple[str, int], list[float]] = {}
         self._frames: dict[tuple[str, int], dict[float, dict[int, Frame]]] = {}
+        self._names: set[str] = set()
 
     def add(self, frame: Frame) -> None:
         key = (frame.field, frame.iteration)
+        self._names.add(frame.field)
         stamps = self._stamps.setdefault(key, [])
         by_stamp = self._frames.setdefault(key, {})
         if frame.stamp not in by_stamp:
@@ -47,7 +49,10 @@ class FrameLog:
 
     @property
     def fields(self) -> list[str]:
-        return sorted({field for field, _ in self._stamps})
+        return sorted(self._names)
+
+    def has(self, field: str) -> bool:
+        return field in self._names
 
     def stamps(self, field: str, lo: float = -np.inf, hi: float = np.inf, iteration: int = 0) -> np.ndarray:
         """Sorted stamps in [lo, hi] holding data of `field` at `iteration`."""

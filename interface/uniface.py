@@ -283,17 +283,15 @@ class Uniface:
             raise ValueError(f"{what}: expected a spatial and a temporal sampler, got {spatial!r}, {temporal!r}")
         stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch"))
         idx, weights = temporal.weights(stamps, t)
-        groups: dict[Any, list] = {}
+        groups: dict[Any, list] = {}      # frames on the same points: (weight, frames, values) per stamp
         for j, w in zip(idx, weights):
             fs = frames(stamps[j])
             key = tuple((f.peer, id(f.points)) for f in fs)
-            group = groups.setdefault(key, [fs, 0.0, []])
             vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
-            group[1] = group[1] + w * vals
-            group[2].append((w, fs, vals))
+            groups.setdefault(key, []).append((w, fs, vals))
         out = None
-        for key, (fs, vals, parts) in groups.items():
-            part = self._sample(name, key, fs, query, spatial, vals, parts)
+        for key, parts in groups.items():
+            part = self._sample(name, key, query, spatial, parts)
             out = part if out is None else out + part
         self.seconds["fetch"] += time.perf_counter() - t0
         return out if self._vector.get(name) else out[:, 0]
@@ -303,19 +301,20 @@ class Uniface:
         if temporal.lagged and self._last_commit is not None:
             tq = min(t, self._last_commit)    # explicit coupling: the peer's data up to my last exchange
         needed, cover = self._wait(temporal.horizon(tq), tq, what, temporal.needs_frame_at_horizon, iteration)
-        if name not in self._log.fields:
+        if not self._log.has(name):
             raise ValueError(f"{what}: unknown field {name!r}; domain {self.peer_domain!r} pushed"
                              f" {self._log.fields or 'no fields yet'}")
         lo, hi = temporal.span(tq)
         return (self._log.stamps(name, lo, min(hi, cover), iteration),
                 lambda s: self._log.at(name, s, iteration))
 
-    def _sample(self, name, key, frames, query, spatial, vals, parts):
+    def _sample(self, name, key, query, spatial, parts):
         """The frames' values at the query. A frame set's first query gets the sampling operator, kept
         while that query comes back (fixed points: one mat-vec per fetch). Other queries (points that
         move) go through the sampler prepared once on the frames' points; a frame's values at the last
         few queries are kept, so a fetch at the same points and another time only recombines them.
-        vals: the group's blend of values; parts: (weight, frames, values) per stamp of the group."""
+        parts: (weight, frames, values) per stamp of the group."""
+        frames = parts[0][1]
         cache = self._cache.setdefault(name, OrderedDict())
         ckey = (key, id(spatial))
         entry = cache.get(ckey)
@@ -333,6 +332,7 @@ class Uniface:
         cache.move_to_end(ckey)
         index = entry["index"]
         if _same(entry["query"], query):
+            vals = _blend(parts)
             return entry["op"] @ (vals if index is None else vals[index])
         moving = entry["moving"]      # [(query, {frame values ids: (frames, values at query)})], newest last
         at = next((i for i, m in enumerate(moving) if _same(m[0], query)), None)
@@ -345,6 +345,7 @@ class Uniface:
             slot = moving.pop(at)
         moving.append(slot)
         if len(parts) > 1:          # several stamps on these points: one evaluation of their blend
+            vals = _blend(parts)
             return entry["prepared"](query, vals if index is None else vals[index])
         results = slot[1]
         w, fs, v = parts[0]
@@ -427,8 +428,21 @@ class Uniface:
         self.close()
 
 
+def _blend(parts) -> np.ndarray:
+    """sum_j w_j values_j of one group's stamps."""
+    out = 0.0
+    for w, _, vals in parts:
+        out = out + w * vals
+    return out
+
+
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
-    return a is b or (a.shape == b.shape and np.array_equal(a, b))
+    """a and b hold the same points (the first point compared first: moved points differ there)."""
+    if a is b:
+        return True
+    if a.shape != b.shape:
+        return False
+    return a.size == 0 or (a[0, 0] == b[0, 0] and bool((a == b).all()))
 
 
 def _connect(scheme, domain, names, timeout, hub, rank, size) -> dict[str, Endpoint]:

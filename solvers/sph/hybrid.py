@@ -39,15 +39,15 @@ truncation lines c (geometry.Region); the layer Gamma = {0 <= phi < buffer} next
 Each exchange (every run.dt_comm) pushes the free (non-Gamma) fluid particles' velocity and mass
 density as the case's fields (names starting with "v" and "rho", or "state" for both), then commits.
 
-Two objects, both built with the system (build.py) and handed to its constructor:
-- `LayerConstraint`, the system's constraint (the hooks of system.SphSystem): classify (mode of every
+Two objects, built with the system (build.py):
+- `LayerConstraint`, the constraint handed to the system's constructor (the hooks of system.SphSystem): classify (mode of every
   row, the own Gamma rows), after_density (d = rho_other / m), impose (v at t + dt/2), normals
   (pressure_correction = "normal"), after_drift (the ledger's flux, deletion and insertion), and the
   exchange. Fetches at the Gamma rows move every step: the interface prepares the sampler once per
   received frame and keeps each frame's values at the last rows, so the density constraint and the
   next step's velocity constraint (same rows, another time) cost one evaluation per frame.
-- `MassLedger`, the mass through c: the insertion points and their accounts, deletion, insertion and
-  the balance.
+- `MassLedger`, the constraint's mass through c: the insertion points and their accounts, deletion,
+  insertion and the balance (Recorder reads it for the metrics).
 """
 from __future__ import annotations
 
@@ -226,14 +226,23 @@ class LayerConstraint:
                 uniface.set_periodic(region.plo, region.phi_hi, region.periodic)
         self.t_k = None                        # the last exchange
         self.t_prev = None
+        self._memo = {}                        # (field, where, t) -> values: one fetch serves both roles
 
     # ------------------------------------------------------------------ the other program's data
-    def sample(self, role: str, points, t: float) -> np.ndarray:
+    def sample(self, role: str, points, t: float, where=None) -> np.ndarray:
         """The other program's velocity [m, dim] or density [m] at points and time t, through the
-        interface with the case's samplers."""
+        interface with the case's samplers. `where` names the point set (the insertion points, or the
+        rows of one layout): a field carrying both roles is then fetched once for both."""
         uniface, name, cfg, _ = self.recv[role]
-        pts = np.asarray(points, float)
-        vals = uniface.fetch(name, pts, t, cfg.spatial, cfg.temporal).reshape(len(pts), -1)
+        key = (name, where, t)
+        vals = None if where is None else self._memo.get(key)
+        if vals is None:
+            pts = np.asarray(points, float)
+            vals = uniface.fetch(name, pts, t, cfg.spatial, cfg.temporal).reshape(len(pts), -1)
+            if where is not None:
+                if len(self._memo) > 4:
+                    self._memo.clear()
+                self._memo[key] = vals
         j = self._col[role]
         dim = uniface.dim
         return vals[:, j:j + dim] if role == "velocity" else vals[:, j]
@@ -253,6 +262,7 @@ class LayerConstraint:
                 uniface.push(name, x, values[role])
             uniface.commit(t)
         self.t_prev, self.t_k = self.t_k, t
+        self._memo.clear()
         if self.t_prev is not None:
             for uniface, _, _ in self.links:
                 uniface.forget(self.t_prev - 1e-6 * (t - self.t_prev))   # keep t_prev and t_k
@@ -294,13 +304,14 @@ class LayerConstraint:
         """Own BUFFER rows take the other program's velocity at time t."""
         rows = self._rows
         if self.t_k is not None and len(rows):
-            system.p.v[rows, :system.dim] = self.sample("velocity", system.physical(rows), t)
+            system.p.v[rows, :system.dim] = self.sample("velocity", system.physical(rows), t, ("rows", system.layout))
 
     def after_density(self, system) -> None:
         """Own BUFFER rows take the number density rho_other / m (pressure_correction = "density")."""
         rows = self._rows
         if self.correction == "density" and self.t_k is not None and len(rows):
-            system.d[rows] = self.sample("density", system.physical(rows), system.t) / system.fluid.mass
+            system.d[rows] = self.sample("density", system.physical(rows), system.t,
+                                         ("rows", system.layout)) / system.fluid.mass
 
     def normals(self, system):
         """pressure_correction = "normal": [capacity, 3], the inward normal of the nearest truncation
@@ -322,13 +333,13 @@ class LayerConstraint:
         system.p.drop_ghosts()
         led, t = self.ledger, system.t
         if len(led.points):
-            v = self.sample("velocity", led.points, t)
-            rho = self.sample("density", led.points, t) if self.use_density else None
+            v = self.sample("velocity", led.points, t, "points")
+            rho = self.sample("density", led.points, t, "points") if self.use_density else None
             led.add_flux(v, rho, system.dt, system.dim)
         led.delete(system)
         full = led.due()
         if len(full):
-            rho = self.sample("density", led.points, t)[full] if self.use_density else \
+            rho = self.sample("density", led.points, t, "points")[full] if self.use_density else \
                 np.full(len(full), led.rho0)
             led.insert(system, full, rho, lambda x: self.sample("velocity", x, t))
 
