@@ -11,9 +11,11 @@ plain data the launcher writes to RUN/case.json for the programs to read
 """
 from __future__ import annotations
 
+import ast
 import copy
 import dataclasses
 import importlib
+import importlib.util
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -257,6 +259,31 @@ def solver_params_class(module: str):
         raise
 
 
+def script_params_class(script: Path, where: Where):
+    """The `Params` dataclass a program script declares, or None when it declares none.
+
+    The source is read first (nothing runs): only a script with a top-level `class Params` is
+    imported, as a module named after the file rather than `__main__`, so a program written to the
+    contract (couplet.run.program) does not start. Raw interface programs are never imported."""
+    try:
+        tree = ast.parse(script.read_text(), str(script))
+    except SyntaxError as exc:
+        raise where.error(f"program {str(script)!r} is not valid Python: {exc}") from None
+    if not any(isinstance(node, ast.ClassDef) and node.name == "Params" for node in tree.body):
+        return None
+    guarded = any(isinstance(node, ast.If) and "__main__" in ast.unparse(node.test) for node in tree.body)
+    if not guarded:
+        raise where.error(f"program {str(script)!r} defines Params but starts at import: put its start under"
+                          " `if __name__ == \"__main__\":` so `couplet check` can read Params without running it")
+    spec = importlib.util.spec_from_file_location(f"couplet_program_{script.stem}", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    cls = module.Params
+    if not dataclasses.is_dataclass(cls):
+        raise where.error(f"program {str(script)!r}: Params must be a dataclass")
+    return cls
+
+
 def known_solvers() -> list[str]:
     """The solver programs of couplet (folders of couplet.solvers with a __main__)."""
     return sorted(p.name for p in SOLVERS_DIR.iterdir() if (p / "__main__.py").is_file())
@@ -272,6 +299,9 @@ def _domain(name: str, table: dict, where: Where, case_dir: Path) -> DomainConfi
             raise where.key("solver").error(f"program {str(script)!r} does not exist")
         if not isinstance(dom.params, dict):
             raise where.key("params").error("expected a table")
+        params_cls = script_params_class(script, where.key("solver"))
+        if params_cls is not None:
+            dom.params = parse(params_cls, dom.params, where.key("params"))
         return dom
     if dom.solver.startswith("couplet.solvers.") or "." not in dom.solver:
         base = dom.module

@@ -76,9 +76,9 @@ def install_abort_hook(domain: str, on_failure: Callable[[int, str], None] | Non
     _setup["hook"] = True
     previous = sys.excepthook
 
-    def hook(tp, value, tb):
+    def hook(tp, value, tb, text=None):
         rank = MPI.COMM_WORLD.rank
-        text = "".join(traceback.format_exception(tp, value, tb))
+        text = text or "".join(traceback.format_exception(tp, value, tb))
         sys.stderr.write(f"[couplet] domain {domain!r} world rank {rank}: uncaught {tp.__name__}, aborting the job\n{text}")
         sys.stderr.flush()
         report = _setup.get("on_failure")
@@ -93,6 +93,18 @@ def install_abort_hook(domain: str, on_failure: Callable[[int, str], None] | Non
         MPI.COMM_WORLD.Abort(1)
 
     sys.excepthook = hook
+    exit_ = sys.exit
+
+    def exit_or_abort(code=None):
+        """sys.exit with a non-zero code once the interfaces are open ends the whole job, as an
+        uncaught exception does (the peers would otherwise wait for this rank until they time out)."""
+        if code not in (None, 0) and _setup.get("opened"):
+            stack = "".join(traceback.format_stack(sys._getframe(1)))
+            hook(SystemExit, SystemExit(code), None,
+                 f"{stack}SystemExit: domain {domain!r} exited with code {code!r} after opening its interfaces\n")
+        exit_(code)
+
+    sys.exit = exit_or_abort
 
 
 def split_by_domain(domain: str, timeout: float = 60.0):

@@ -141,6 +141,10 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     except Exception:
         log.exception("domain %s rank %d failed", args.domain, comm.rank)
         raise
+    except SystemExit as exc:   # `raise SystemExit(3)`: a failure like any other, ending the job
+        if exc.code in (None, 0):
+            raise
+        raise RuntimeError(f"domain {args.domain!r} exited with code {exc.code!r} inside run(ctx)") from exc
     for uniface in unifaces.values():
         uniface.close()
     wall = time.time() - t_launch
