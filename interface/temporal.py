@@ -47,7 +47,7 @@ class TemporalSampler:
 def _no_frames(name: str, t: float, lo: float, hi: float, stamps) -> SamplingError:
     have = np.asarray(stamps)
     shown = f"{have.min():g} .. {have.max():g} ({have.size} frames)" if have.size else "none"
-    return SamplingError(f"{name}: no frame stamped in [{lo:g}, {hi:g}] for t = {t:g}; stamps held: {shown}")
+    return SamplingError(f"{name}: no frame stamped in [{lo:g}, {hi:g}] for t = {t:g}; stamps in that window: {shown}")
 
 
 class Exact(TemporalSampler):

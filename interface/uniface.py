@@ -9,6 +9,7 @@ move (sent once, then flagged as unchanged) cost one sparse mat-vec each.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections import OrderedDict
@@ -16,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import CouplingError, CouplingTimeout, PeerFinished
+from .errors import CouplingError, CouplingTimeout, PeerFinished, SamplingError
 from .frames import Frame, FrameLog
 from .geometry import Box, Span, spans_meet
 from .spatial import SpatialSampler
@@ -45,7 +46,7 @@ class Uniface:
         if not (timeout > 0):
             raise ValueError(f"Uniface {uri}: timeout must be > 0 seconds, got {timeout!r}")
         if endpoint is None:
-            endpoint = _connect(scheme, domain, [name], timeout, hub, rank, size)[name]
+            endpoint = _connect(scheme, domain, [name], timeout, hub, rank, size, {name: dim})[name]
         self.uri, self.domain, self.name, self.dim, self.timeout = uri, domain, name, dim, float(timeout)
         self._ep = endpoint
         self.peer_domain = endpoint.peer_domain
@@ -243,21 +244,33 @@ class Uniface:
         if not isinstance(spatial, SpatialSampler) or not isinstance(temporal, TemporalSampler):
             raise ValueError(f"{what}: expected a spatial and a temporal sampler, got {spatial!r}, {temporal!r}")
         stamps, frames = self._select(name, t, temporal, what)
-        idx, weights = temporal.weights(stamps, t)
-        groups: dict[Any, list] = {}
-        for j, w in zip(idx, weights):
-            fs = frames(stamps[j])
-            key = tuple((f.peer, id(f.points)) for f in fs)
-            groups.setdefault(key, [fs, 0.0])
-            group = groups[key]
-            vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
-            group[1] = group[1] + w * vals
-        out = None
-        for key, (fs, vals) in groups.items():
-            part = self._operator(name, key, fs, query, spatial) @ vals
-            out = part if out is None else out + part
+        with self._sampling_context(what, name, t):
+            idx, weights = temporal.weights(stamps, t)
+            groups: dict[Any, list] = {}
+            for j, w in zip(idx, weights):
+                fs = frames(stamps[j])
+                key = tuple((f.peer, id(f.points)) for f in fs)
+                groups.setdefault(key, [fs, 0.0])
+                group = groups[key]
+                vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
+                group[1] = group[1] + w * vals
+            out = None
+            for key, (fs, vals) in groups.items():
+                part = self._operator(name, key, fs, query, spatial) @ vals
+                out = part if out is None else out + part
         self.seconds["fetch"] += time.perf_counter() - t0
         return out if self._vector.get(name) else out[:, 0]
+
+    @contextlib.contextmanager
+    def _sampling_context(self, what: str, name: str, t: float):
+        """Re-raise a sampler's SamplingError naming the interface, field, time and the stamps held."""
+        try:
+            yield
+        except SamplingError as exc:
+            held = self._log.stamps(name)
+            shown = (f"{held.min():g} .. {held.max():g} ({held.size} stamps)" if held.size else "none")
+            raise SamplingError(f"{what} from domain {self.peer_domain!r} at t = {t:g}: {exc};"
+                                f" stamps held for {name!r}: {shown}") from None
 
     def _select(self, name: str, t: float, temporal: TemporalSampler, what: str):
         needed, cover = self._wait(temporal.horizon(t), t, what, temporal.needs_frame_at_horizon)
@@ -301,7 +314,8 @@ class Uniface:
         temporal = temporal or ExactTime()
         t = self._time(t, what)
         stamps, frames = self._select(name, t, temporal, what)
-        idx, _ = temporal.weights(stamps, t)
+        with self._sampling_context(what, name, t):
+            idx, _ = temporal.weights(stamps, t)
         fs = frames(stamps[idx[0]])
         return np.concatenate([f.points if which == 0 else f.values for f in fs])
 
@@ -343,14 +357,16 @@ class Uniface:
         self.close()
 
 
-def _connect(scheme, domain, names, timeout, hub, rank, size) -> dict[str, Endpoint]:
+def _connect(scheme, domain, names, timeout, hub, rank, size, dims=None) -> dict[str, Endpoint]:
+    """Endpoints of the named interfaces; `dims` (name -> dim) must match the peer's at open."""
+    dims = dims or {}
     if scheme == "inproc" or hub is not None:
         if hub is None:
             raise ValueError("inproc:// interfaces need hub=Hub() (couplet.interface.transport.inproc.Hub)")
-        return {n: hub.connect(domain, n, rank, size, timeout) for n in names}
+        return {n: hub.connect(domain, n, rank, size, timeout, dims.get(n)) for n in names}
     from .transport import mpi
 
-    return mpi.open_endpoints(domain, names, timeout)
+    return mpi.open_endpoints(domain, names, timeout, dims)
 
 
 def create_unifaces(domain: str, names: list[str], dim: int | dict[str, int] = 3, timeout: float = 60.0, *,
@@ -363,7 +379,7 @@ def create_unifaces(domain: str, names: list[str], dim: int | dict[str, int] = 3
     if len(set(names)) != len(names):
         raise ValueError(f"create_unifaces({domain!r}): interface names repeat: {names}")
     scheme = "inproc" if hub is not None else "mpi"
-    endpoints = _connect(scheme, domain, names, timeout, hub, rank, size)
+    endpoints = _connect(scheme, domain, names, timeout, hub, rank, size, dims)
     return {n: Uniface(f"{scheme}://{domain}/{n}", dims[n], timeout, endpoint=endpoints[n]) for n in names}
 
 

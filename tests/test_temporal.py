@@ -42,7 +42,7 @@ def test_linear_is_exact_for_data_linear_in_time_and_at_a_stamp():
     for t in (-0.1, 4.1):
         with pytest.raises(SamplingError, match="before and after"):
             s.weights(stamps, t)
-    with pytest.raises(SamplingError, match="stamps held: none"):
+    with pytest.raises(SamplingError, match="stamps in that window: none"):
         s.weights(np.array([]), 1.0)
 
 

@@ -14,8 +14,10 @@ from __future__ import annotations
 import ast
 import copy
 import dataclasses
+import datetime
 import importlib
 import importlib.util
+import math
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -139,6 +141,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         parsed = tomllib.loads(f"v = {value}")["v"]
     except tomllib.TOMLDecodeError:
         parsed = value
+    if isinstance(parsed, float) and not math.isfinite(parsed):
+        raise ConfigError(f"--set {text}: {key.strip()}: expected a finite number, found {value.strip()}")
     return key.strip().split("."), parsed
 
 
@@ -169,11 +173,27 @@ def load_case(path_or_name: str | Path | None = None, overrides: list[str] | Non
     return from_dict(raw, path.parent.name, file, overrides, path.parent)
 
 
+def _refuse_unsupported_values(table: Any, where: Where) -> None:
+    """TOML dates and times, NaN and inf have no meaning in a case (and no JSON form): name the key."""
+    if isinstance(table, dict):
+        for key, value in table.items():
+            _refuse_unsupported_values(value, where.key(key))
+    elif isinstance(table, list):
+        for i, value in enumerate(table):
+            _refuse_unsupported_values(value, where.key(i))
+    elif isinstance(table, (datetime.date, datetime.time)):   # datetime is a date
+        raise where.error(f"a TOML date/time value ({table}) is not a case value; quote it as a string"
+                          " if it is a label")
+    elif isinstance(table, float) and not math.isfinite(table):
+        raise where.error(f"expected a finite number, found {table}")
+
+
 def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = None,
               case_dir: Path | None = None) -> Case:
     case_dir = Path(case_dir) if case_dir is not None else Path(file).parent
     raw = apply_overrides(raw, overrides or [], file)
     top = Where(file)
+    _refuse_unsupported_values(raw, top)
     check_keys(raw, ["run", "domains", "interfaces", "metrics", *CASE_TABLES], top)
     for key in ("run", "domains"):
         if key not in raw:

@@ -4,6 +4,8 @@ from __future__ import annotations
 import time
 from typing import Any, Protocol
 
+from ..errors import ProtocolError
+
 
 class Endpoint(Protocol):
     """Connection of one rank of one domain to all ranks of the peer domain of an interface."""
@@ -46,3 +48,10 @@ class Backoff:
             return
         endpoint.idle(self.delay)
         self.delay = min(self.cap, self.delay * 1.5)
+
+
+def check_dims(interface: str, dims: dict[str, int]) -> None:
+    """Both domains of an interface must open it with one dimension (domain -> dim as each opened it)."""
+    if len(set(dims.values())) > 1:
+        said = " and ".join(f"domain {d!r} dim = {n}" for d, n in sorted(dims.items()))
+        raise ProtocolError(f"interface {interface!r} opened with different dimensions: {said}")

@@ -12,6 +12,7 @@ import time
 from typing import Any
 
 from ..errors import CouplingTimeout, ProtocolError
+from .base import check_dims
 
 
 class Hub:
@@ -21,13 +22,18 @@ class Hub:
         self._cond = threading.Condition()
         self._sizes: dict[str, dict[str, int]] = {}           # interface -> domain -> ranks
         self._inboxes: dict[tuple[str, str, int], queue.SimpleQueue] = {}
+        self._dims: dict[str, dict[str, int]] = {}                 # interface -> domain -> dim
 
     def connect(self, domain: str, interface: str, rank: int = 0, size: int = 1,
-                timeout: float = 60.0) -> "InProcEndpoint":
+                timeout: float = 60.0, dim: int | None = None) -> "InProcEndpoint":
         if not (0 <= rank < size):
             raise ValueError(f"inproc: rank {rank} outside 0..{size - 1}")
         deadline = time.monotonic() + timeout
         with self._cond:
+            if dim is not None:
+                dims = self._dims.setdefault(interface, {})
+                check_dims(interface, {**dims, domain: dim})
+                dims[domain] = dim
             sizes = self._sizes.setdefault(interface, {})
             if sizes.get(domain, size) != size:
                 raise ProtocolError(f"interface {interface!r}: domain {domain!r} joined with {size} ranks,"

@@ -23,7 +23,7 @@ from typing import Any, Callable
 from mpi4py import MPI
 
 from ..errors import CouplingTimeout, ProtocolError
-from .base import Backoff
+from .base import Backoff, check_dims
 
 TAG = 77
 _setup: dict[str, Any] = {}  # per-process MPI world set-up (MPI itself is per process)
@@ -126,19 +126,26 @@ def split_by_domain(domain: str, timeout: float = 60.0):
     return comm
 
 
-def open_endpoints(domain: str, interfaces: list[str], timeout: float = 60.0) -> dict[str, "MpiEndpoint"]:
-    """Connect this rank to the peer domain of each named interface (once per process)."""
+def open_endpoints(domain: str, interfaces: list[str], timeout: float = 60.0,
+                   dims: dict[str, int] | None = None) -> dict[str, "MpiEndpoint"]:
+    """Connect this rank to the peer domain of each named interface (once per process).
+
+    `dims` (interface -> dimension) is compared between the two domains of each interface: a
+    mismatch is a ProtocolError at open naming the interface and both dimensions."""
     comm = split_by_domain(domain, timeout)
     if _setup.get("opened"):
         raise ProtocolError("create_unifaces / Uniface may open interfaces once per program: pass all names at once")
     _setup["opened"] = True
     world = MPI.COMM_WORLD
     _wait_all_ranks(f"opening interfaces {interfaces} of domain {domain!r}", timeout)
-    opened = world.allgather((domain, sorted(set(interfaces))))
+    opened = world.allgather((domain, sorted(set(interfaces)), dict(dims or {})))
     by_name: dict[str, set[str]] = {}
-    for dom, names in opened:
+    dim_of: dict[str, dict[str, int]] = {}
+    for dom, names, dom_dims in opened:
         for name in names:
             by_name.setdefault(name, set()).add(dom)
+            if name in dom_dims:
+                dim_of.setdefault(name, {})[dom] = dom_dims[name]
     table = _setup["table"]
     endpoints = {}
     for tag, name in enumerate(sorted(by_name)):  # one global order: no cyclic waits
@@ -148,6 +155,7 @@ def open_endpoints(domain: str, interfaces: list[str], timeout: float = 60.0) ->
         if len(doms) != 2:
             raise ProtocolError(f"interface {name!r} must join exactly two domains; opened by {doms}")
         peer = doms[1] if doms[0] == domain else doms[0]
+        check_dims(name, dim_of.get(name, {}))
         # An intra-communicator of the two domains (first domain's ranks, then the second's), created by
         # their ranks only. Not an inter-communicator: with the MPICH wheel, sends on an
         # inter-communicator do not progress from a helper thread (measured), which strands large frames.
