@@ -16,6 +16,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="output folder (default: runs/NAME-<timestamp>)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a config value by its dotted key, e.g. run.t_end=0.2")
+    run.add_argument("--strict", action="store_true",
+                     help="exit 3 when a [metrics] check fails or a listed metric was not reported (named)")
     check = sub.add_parser("check", help="validate a case without running it")
     check.add_argument("case", nargs="?", default=None)
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
@@ -53,7 +55,14 @@ def main(argv: list[str] | None = None) -> int:
 
             summary = run_case(args.case, args.out, args.overrides)
             _report(summary)
-            return {"ok": 0, "interrupted": 130}.get(summary["status"], 1)
+            code = {"ok": 0, "interrupted": 130}.get(summary["status"], 1)
+            if code == 0 and args.strict:
+                failing = strict_failures(summary)
+                if failing:
+                    print(f"couplet run --strict: {len(failing)} check(s) not met: {'; '.join(failing)}",
+                          file=sys.stderr)
+                    return 3
+            return code
         if args.command == "sweep":
             from couplet.run.sweep import sweep, table
 
@@ -67,6 +76,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     return 2
+
+
+def strict_failures(summary: dict) -> list[str]:
+    """The [metrics] checks a run did not meet, named: failing values and metrics nobody reported."""
+    failing = [f"{k} = {c['value']!r} failed" for k, c in summary["checks"].items()
+               if not c["pass"] and c["value"] is not None]
+    return failing + [f"{k} missing" for k, c in summary["checks"].items() if c["value"] is None]
 
 
 def _report(summary: dict) -> None:
@@ -84,6 +100,8 @@ def _report(summary: dict) -> None:
         check = summary["checks"].get(key)
         mark = "" if check is None else {True: "  [pass]", False: "  [FAIL]"}.get(check["pass"], "  [n/a: overridden]")
         print(f"  {key} = {json.dumps(value)}{mark}")
+    for line in summary.get("check_errors", []):
+        print(f"error: {line}", file=sys.stderr)
 
 
 if __name__ == "__main__":

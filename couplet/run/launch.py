@@ -27,6 +27,7 @@ from pathlib import Path
 from couplet.solvers.common.rundir import RunDir
 
 from .case import Case, load_case
+from .processes import domain_pids, who_died
 
 log = logging.getLogger("couplet.launch")
 
@@ -112,11 +113,14 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     status, error = "ok", None
     with open(run.job_log, "w") as job_log:
         proc = subprocess.Popen(cmd, stdout=job_log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        pids, ranks = {}, sum(d.ranks for d in case.domains.values())
         try:
             last = 0.0
             tty = sys.stderr.isatty()
             while proc.poll() is None:
                 time.sleep(0.2)
+                if len(pids) < ranks:   # until every rank is seen: which PID runs which domain
+                    pids.update(domain_pids(proc.pid))
                 now = time.perf_counter()
                 if now - last > (0.5 if tty else 5.0):
                     last = now
@@ -151,8 +155,9 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         elif rc != 0:
             silent = [n for n in case.domains if "steps" not in domains[n]]
             status = "failed"
-            error = (f"mpiexec exited with code {rc}; domain(s) {silent} wrote no result"
-                     f" (see {run.job_log})")
+            died = who_died(run.job_log.read_text(errors="replace"), pids)
+            error = (f"{died} (see {run.job_log})" if died else
+                     f"mpiexec exited with code {rc}; domain(s) {silent} wrote no result (see {run.job_log})")
     checks = {}
     for key, check in case.metrics.items():
         value = metrics.get(key)
@@ -161,10 +166,12 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         changed = check.overridden_by(case.overrides)
         if changed:                  # the reference does not hold for this run: neither pass nor fail
             checks[key].update({"pass": None, "note": f"not applicable to the overridden run (--set {changed})"})
+    missing = [f"metric {k!r} is listed in [metrics] of {case.file} but no domain reported it"
+               for k in case.metrics if k not in metrics] if status == "ok" else []
     cpu = sum(d.get("cpu_s", 0.0) for d in domains.values())
     summary = {"case": case.name, "status": status, "wall_s": wall, "cpu_s": cpu, "warnings": warnings,
                "domains": domains, "metrics": metrics,
-               "checks": checks, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
+               "checks": checks, "check_errors": missing, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
     run.write_json(run.summary_file, summary, indent=1, default=str)
     summary["out"] = str(run.path)
     return summary

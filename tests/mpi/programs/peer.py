@@ -4,10 +4,12 @@ Started by the launcher as `python peer.py RUN/case.json --domain D --out RUN`.
 It reads its parameters (a plain table) from the resolved case as plain JSON
 and, if a rank dies, leaves the traceback in RUN/D/failed.rank<R>.txt, where
 the launcher looks for the failing domain. The parameters choose a behaviour:
-exchange data many-to-many, never commit, crash, exit early, or send one
-large frame. Rank r of each domain owns the slab r < x < r + 1 (n points).
+exchange data many-to-many, never commit, crash, die by a signal, exit(3),
+exit early, or send one large frame. Rank r of each domain owns the slab r < x < r + 1 (n points).
 """
 import json
+import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -45,6 +47,13 @@ def field(x, t):
 
 if behaviour == "crash":
     raise RuntimeError("deliberate crash after opening the interface")
+if behaviour == "killed":          # dies by a signal: no traceback, no failed.rank file
+    os.kill(os.getpid(), signal.SIGKILL)
+if behaviour == "exit3":           # catches its error and exits non-zero: must end the job too
+    try:
+        raise RuntimeError("an error the program handles itself")
+    except RuntimeError:
+        sys.exit(3)
 if behaviour == "early_exit":
     link.push(domain, pts, field(pts, 0.0))
     link.commit(0.0)
