@@ -34,7 +34,7 @@ case = json.loads(Path(config).read_text())
 p = case["domains"][domain]["params"]
 peer = next(d for d in case["domains"] if d != domain)
 comm = split_by_domain(domain)
-link = create_unifaces(domain, ["link"], dim=3, timeout=p.get("timeout", 20.0))["link"]
+link = create_unifaces(domain, ["link"], dim=p.get("dim", 3), timeout=p.get("timeout", 20.0))["link"]
 rank, n = comm.rank, p.get("n", 100)
 rng = np.random.default_rng(rank + 17 * len(domain))
 pts = np.c_[rank + 0.01 + 0.98 * rng.random(n), rng.random(n), rng.random(n)]
