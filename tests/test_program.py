@@ -116,3 +116,8 @@ def test_strict_failures_name_failing_and_missing_metrics():
     summary = {"checks": {"err": {"value": 0.2, "pass": False}, "ok": {"value": 0.0, "pass": True},
                           "gone": {"value": None, "pass": False}}}
     assert strict_failures(summary) == ["err = 0.2 failed", "gone missing"]
+
+
+def test_the_readme_shows_the_tested_example_program_in_full():
+    readme = (ROOT / "README.md").read_text()
+    assert f"```python\n{(EXAMPLE / 'ftcs.py').read_text()}```" in readme
