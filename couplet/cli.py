@@ -23,6 +23,17 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     check.add_argument("--resolve", default=None, metavar="FILE",
                        help="also write the resolved case (what the programs read, e.g. RUN/case.json) to FILE")
+    check.add_argument("--out", default="RUN", help="run folder named in the printed lines (default: RUN)")
+    for sub_parser in (run, check):
+        sub_parser.add_argument("--launcher", choices=["mpiexec", "srun"], default=None,
+                                help="start the job with mpiexec (default) or Slurm's srun --multi-prog"
+                                     " (env COUPLET_LAUNCHER)")
+        sub_parser.add_argument("--mpiexec", default=None, metavar="PATH",
+                                help="a system mpiexec instead of the mpich wheel's (env COUPLET_MPIEXEC)")
+        sub_parser.add_argument("--hostfile", default=None, metavar="FILE",
+                                help="hosts, one a line (env COUPLET_HOSTFILE)")
+        sub_parser.add_argument("--hosts", default=None, metavar="H1,H2",
+                                help="comma-separated hosts (env COUPLET_HOSTS)")
     sweep = sub.add_parser("sweep", help="run a case for several values of one key; cost against error")
     sweep.add_argument("case")
     sweep.add_argument("--vary", required=True, metavar="KEY=v1,v2,...")
@@ -39,21 +50,31 @@ def main(argv: list[str] | None = None) -> int:
             from pathlib import Path
 
             from couplet.run.case import load_case
-            from couplet.run.launch import build_command, write_resolved
+            from couplet.run.launch import build_command, programs, write_resolved
+            from couplet.run.launchers import job_script, multi_prog_text
 
             case = load_case(args.case, args.overrides)
+            launcher = _launcher(args)
             print(f"{case.file}: ok ({len(case.domains)} domains, {len(case.interfaces)} interfaces)")
+            config, run_dir = Path(args.out) / "case.json", Path(args.out)
             if args.resolve:
                 config = write_resolved(case, Path(args.resolve))
+                run_dir = config.parent
                 print(f"wrote {config}")
-                print(" ".join(build_command(case, config, config.parent)))
+            if launcher.kind == "srun":
+                ranks = sum(d.ranks for d in case.domains.values())
+                print("# a Slurm batch script (sbatch) running the case in its allocation:")
+                print(job_script(args.case or case.file, ranks, str(run_dir), case.name, launcher, args.overrides), end="")
+                print(f"# in it, the launcher writes {run_dir}/multi-prog.conf and runs:")
+                print(" ".join(build_command(case, config, run_dir, launcher)))
+                print(multi_prog_text(programs(case, config, run_dir), list(case.domains)), end="")
             else:
-                print(" ".join(build_command(case, "RUN/case.json", "RUN")))
+                print(" ".join(build_command(case, config, run_dir, launcher)))
             return 0
         if args.command == "run":
             from couplet.run.launch import run_case
 
-            summary = run_case(args.case, args.out, args.overrides)
+            summary = run_case(args.case, args.out, args.overrides, launcher=_launcher(args))
             _report(summary)
             code = {"ok": 0, "interrupted": 130}.get(summary["status"], 1)
             if code == 0 and args.strict:
@@ -76,6 +97,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     return 2
+
+
+def _launcher(args):
+    from couplet.run.launchers import Launcher
+
+    return Launcher.choose(args.launcher, args.mpiexec, args.hostfile, args.hosts)
 
 
 def strict_failures(summary: dict) -> list[str]:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -27,6 +26,7 @@ from pathlib import Path
 from couplet.solvers.common.rundir import RunDir
 
 from .case import Case, load_case
+from .launchers import Launcher, multi_prog_text
 from .processes import domain_pids, who_died
 
 log = logging.getLogger("couplet.launch")
@@ -34,22 +34,19 @@ log = logging.getLogger("couplet.launch")
 
 def mpiexec() -> str:
     """The mpiexec beside this Python (the mpich wheel puts it there), else the one on PATH."""
-    here = Path(sys.executable).parent / "mpiexec"
-    found = str(here) if here.exists() else shutil.which("mpiexec")
-    if not found:
-        raise FileNotFoundError("mpiexec not found: install the 'mpich' wheel (pip install mpich) or an MPI")
-    return found
+    return Launcher().executable()
 
 
-def build_command(case: Case, config: Path, run_dir: Path) -> list[str]:
-    """The mpiexec MPMD command line: one `-n RANKS python PROGRAM CONFIG --domain D --out RUN` per domain."""
-    cmd = [mpiexec()]
-    for i, (name, dom) in enumerate(case.domains.items()):
-        if i:
-            cmd.append(":")
-        cmd += ["-n", str(dom.ranks), sys.executable, *dom.program(case.dir), str(config),
-                "--domain", name, "--out", str(run_dir)]
-    return cmd
+def programs(case: Case, config: Path, run_dir: Path) -> list[tuple[int, list[str]]]:
+    """Per domain, in the case's order: (ranks, `python PROGRAM CONFIG --domain D --out RUN`)."""
+    return [(dom.ranks, [sys.executable, *dom.program(case.dir), str(config), "--domain", name, "--out", str(run_dir)])
+            for name, dom in case.domains.items()]
+
+
+def build_command(case: Case, config: Path, run_dir: Path, launcher: Launcher | None = None) -> list[str]:
+    """The job's command line: mpiexec MPMD (`-n RANKS python PROGRAM ...` per domain) or srun --multi-prog."""
+    launcher = launcher or Launcher()
+    return launcher.command(programs(case, config, run_dir), RunDir(run_dir).multi_prog_file)
 
 
 def default_out(case: Case) -> Path:
@@ -94,7 +91,7 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 def run_case(case: Case | str | Path | None = None, out: str | Path | None = None,
-             overrides: list[str] | None = None, quiet: bool = False) -> dict:
+             overrides: list[str] | None = None, quiet: bool = False, launcher: Launcher | None = None) -> dict:
     """Run a case as one MPMD job and return (and write) its summary."""
     if not isinstance(case, Case):
         case = load_case(case, overrides)
@@ -104,7 +101,11 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     run.path.mkdir(parents=True, exist_ok=True)
     run.clear_reports()
     config = write_resolved(case, run.case_file)
-    cmd = build_command(case, config.resolve(), run.path.resolve())
+    launcher = launcher or Launcher.choose()
+    cmd = build_command(case, config.resolve(), run.path.resolve(), launcher)
+    if launcher.kind == "srun":
+        run.write_text(run.multi_prog_file, multi_prog_text(programs(case, config.resolve(), run.path.resolve()),
+                                                            list(case.domains)))
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     say = (lambda *a, **kw: None) if quiet else (lambda msg, **kw: print(msg, file=sys.stderr, **kw))
     say(" ".join(cmd))

@@ -3,6 +3,7 @@
     RUN/case.json                   the resolved case the launcher wrote; every program reads it
     RUN/summary.json                the launcher's summary of the job
     RUN/mpiexec.log                 stdout and stderr of the whole job
+    RUN/multi-prog.conf             Slurm's multi-program file, when the job starts with srun
     RUN/DOMAIN/progress.json        rank 0 while it runs: t, t_end, steps, wall_s, startup_s
     RUN/DOMAIN/result.json          rank 0 at the end: steps, wall, start-up and coupling time, metrics
     RUN/DOMAIN/failed.rank<R>.txt   the traceback of a rank that died, written before it aborts the job
@@ -26,7 +27,7 @@ LAUNCH_TIME_ENV = "COUPLET_LAUNCH_TIME"
 class RunDir:
     """Paths and atomic reads and writes of one run folder."""
 
-    CASE, SUMMARY, JOB_LOG = "case.json", "summary.json", "mpiexec.log"
+    CASE, SUMMARY, JOB_LOG, MULTI_PROG = "case.json", "summary.json", "mpiexec.log", "multi-prog.conf"
     PROGRESS, RESULT = "progress.json", "result.json"
 
     def __init__(self, path: str | Path):
@@ -47,6 +48,10 @@ class RunDir:
     @property
     def job_log(self) -> Path:
         return self.path / self.JOB_LOG
+
+    @property
+    def multi_prog_file(self) -> Path:
+        return self.path / self.MULTI_PROG
 
     def domain(self, name: str) -> Path:
         """RUN/DOMAIN: one domain's output folder (snapshots, plots, checkpoints go here too)."""
