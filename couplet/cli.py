@@ -1,4 +1,4 @@
-"""The `couplet` command: run, check and sweep case directories."""
+"""The `couplet` command: run, check, report and sweep."""
 from __future__ import annotations
 
 import argparse
@@ -34,6 +34,8 @@ def _parser() -> argparse.ArgumentParser:
                                 help="hosts, one a line (env COUPLET_HOSTFILE)")
         sub_parser.add_argument("--hosts", default=None, metavar="H1,H2",
                                 help="comma-separated hosts (env COUPLET_HOSTS)")
+    report = sub.add_parser("report", help="write RUN/report.html: checks, cost per domain, figures")
+    report.add_argument("run", help="the folder of a finished run (with summary.json)")
     sweep = sub.add_parser("sweep", help="run a case for several values of one key; cost against error")
     sweep.add_argument("case")
     sweep.add_argument("--vary", required=True, metavar="KEY=v1,v2,...")
@@ -84,6 +86,11 @@ def main(argv: list[str] | None = None) -> int:
                           file=sys.stderr)
                     return 3
             return code
+        if args.command == "report":
+            from couplet.run.report import write_report
+
+            print(f"wrote {write_report(args.run)}")
+            return 0
         if args.command == "sweep":
             from couplet.run.sweep import sweep, table
 

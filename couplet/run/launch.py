@@ -162,8 +162,10 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     checks = {}
     for key, check in case.metrics.items():
         value = metrics.get(key)
-        checks[key] = {"value": value, "pass": value is not None and check.passes(value),
-                       **{k: v for k, v in vars(check).items() if v not in (None, 0.0, [])}}
+        # the measured value is "value"; a check's own `value = X` (with rtol/atol) is its "reference"
+        tolerances = {("reference" if k == "value" else k): v for k, v in vars(check).items()
+                      if v not in (None, 0.0, [])}
+        checks[key] = {**tolerances, "value": value, "pass": value is not None and check.passes(value)}
         changed = check.overridden_by(case.overrides)
         if changed:                  # the reference does not hold for this run: neither pass nor fail
             checks[key].update({"pass": None, "note": f"not applicable to the overridden run (--set {changed})"})

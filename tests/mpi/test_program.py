@@ -29,19 +29,24 @@ def test_example_program_runs_as_a_domain_with_progress_and_metrics(tmp_path, ca
     # the left (couplet's FDM) compares its nodes with one single-domain run: the third-party right
     # half reproduces the explicit scheme to the last bit, as couplet's own FDM program does
     assert summary["metrics"]["max_diff_vs_single_domain"] == 0.0
+    assert couplet(["report", str(tmp_path)]) == 0
+    page = (tmp_path / "report.html").read_text()
+    assert "<td>ftcs.py</td><td>1</td><td>103</td>" in page and '<span class="pass">pass</span>' in page
     assert summary["config"]["domains"]["right"]["params"] == {"D": 1.0, "x": [0.5, 1.0], "nx": 32,
                                                                "cfl": 0.4, "L": 1.0}
 
 
 def test_strict_names_a_failing_check_and_a_metric_nobody_reports(tmp_path, capsys):
     code = couplet(["run", str(EXAMPLE), "--out", str(tmp_path), "--strict", "--set", "run.t_end=0.001",
-                    "--set", "metrics.dt.max=1e-6", "--set", "metrics.no_such_metric.max=1.0"])
+                    "--set", "metrics.dt.max=1e-6", "--set", "metrics.dt.value=1.0",
+                    "--set", "metrics.no_such_metric.max=1.0"])
     err = capsys.readouterr().err
     assert code == 3
     assert f"dt = {0.001 / 11!r} failed" in err   # 11 steps and "no_such_metric missing" in err
     assert "error: metric 'no_such_metric' is listed in [metrics]" in err
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "ok"
+    assert summary["checks"]["dt"] == {"max": 1e-6, "reference": 1.0, "value": 0.001 / 11, "pass": False}
     assert summary["check_errors"] == [f"metric 'no_such_metric' is listed in [metrics] of {EXAMPLE / 'case.toml'}"
                                        " but no domain reported it"]
     # without --strict the exit status stays about completion
