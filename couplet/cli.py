@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
 
             result = sweep(args.case, args.vary, args.out, args.overrides, args.metric)
             print(table(result))
-            print(f"wrote {result['out']}/sweep.json and sweep.png")
+            print(f"wrote {result['out']}/sweep.json, sweep.png and sweep.html")
             return 0 if all(r["status"] == "ok" for r in result["rows"]) else 1
     except ConfigError as exc:
         print(f"couplet: config error: {exc}", file=sys.stderr)

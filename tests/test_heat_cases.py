@@ -56,6 +56,11 @@ def test_sweep_writes_table_and_plot(tmp_path):
     errors = [r["metrics"]["l2_error_vs_analytic"] for r in result["rows"]]
     assert errors[1] < errors[0]
     assert (tmp_path / "sweep.png").stat().st_size > 1000
+    for row in result["rows"]:   # the cost plotted is compute time after start-up, not the wall time
+        assert 0 < row["compute_s"] < row["wall_s"]
+    page = (tmp_path / "sweep.html").read_text()
+    for link in ("run.dt_comm=0.004/report.html", "run.dt_comm=0.002/report.html"):
+        assert f'href="{link}"' in page and (tmp_path / link).is_file()
 
 
 def test_2d_split_equals_single_domain(tmp_path):
