@@ -2,11 +2,14 @@
 import json
 from html.parser import HTMLParser
 
+import numpy as np
 import pytest
 
 from couplet.cli import main as couplet
 from couplet.interface.errors import ConfigError
-from couplet.run.report import write_report
+from couplet.run.report import profiles, write_report
+from couplet.solvers.common.output import write_fields
+from couplet.solvers.common.rundir import RunDir
 
 
 class Page(HTMLParser):
@@ -51,6 +54,10 @@ def test_report_lists_checks_cost_and_figures(tmp_path):
     (tmp_path / "summary.json").write_text(json.dumps(summary))
     (tmp_path / "a").mkdir()
     (tmp_path / "a" / "profile.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    for name, (lo, hi) in {"a": (0.0, 0.6), "b": (0.4, 1.0)}.items():   # overlapping 1D profiles
+        (tmp_path / name).mkdir(exist_ok=True)
+        x = np.linspace(lo, hi, 13)
+        write_fields(tmp_path / name, {"profile": ("x", x, {"u": np.sin(x), "u_analytic": np.sin(x)})})
     assert couplet(["report", str(tmp_path)]) == 0
     page = Page()
     page.feed((tmp_path / "report.html").read_text())
@@ -62,7 +69,9 @@ def test_report_lists_checks_cost_and_figures(tmp_path):
     cost = page.tables["cost"]
     assert cost[1] == ["a", "dpd", "2", "100", "10.00", "2.00", "2.00", "25 %"]   # 2 s of the 8 s after start-up
     assert cost[2][-1] == "no result"
-    assert page.images == ["a/profile.png"]
+    assert page.images == ["scene_profile.png", "a/profile.png"]
+    assert (tmp_path / "scene_profile.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(profiles(RunDir(tmp_path), ["a", "b"])["profile"]) == {"a", "b"}
 
 
 def test_report_of_a_folder_without_summary_is_a_clear_error(tmp_path):

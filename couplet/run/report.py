@@ -3,8 +3,10 @@
 From RUN/summary.json: the status and error, each `[metrics]` check with its value, its reference
 (max / min / value with rtol, atol) and pass / FAIL (a listed metric nobody reported is missing),
 the other metrics, the cost per domain (wall, start-up, coupling time and the coupling share of the
-time after start-up) and, per domain, the PNG figures the domain wrote into RUN/<domain>/ (linked
-by relative path, so the page works where the run folder is copied).
+time after start-up), the whole coupled scene (every domain's 1D profiles from its fields.h5 on one
+axis per profile, overlaps shaded, references dashed: RUN/scene_<profile>.png) and, per domain, the PNG
+figures the domain wrote into RUN/<domain>/ (linked by relative path, so the page works where the run
+folder is copied).
 """
 from __future__ import annotations
 
@@ -30,7 +32,63 @@ def _table(head: list[str], rows: list[list[str]], cls: str) -> str:
     return f'<table class="{cls}"><tr>{cells}</tr>{body}</table>'
 
 
-def render(run: RunDir, summary: dict) -> str:
+REFERENCE_SUFFIXES = ("_analytic", "_ref", "_reference", "_exact")
+
+
+def profiles(run: RunDir, domains) -> dict[str, dict[str, tuple]]:
+    """{group: {domain: (axis, coords, {field: values})}} of the 1D profiles in RUN/<domain>/fields.h5."""
+    import h5py
+    import numpy as np
+
+    found: dict[str, dict[str, tuple]] = {}
+    for name in domains:
+        path = run.domain(name) / "fields.h5"
+        if not path.is_file():
+            continue
+        with h5py.File(path, "r") as f:
+            for group, g in f.items():
+                axis = g.attrs.get("axis")
+                if not isinstance(g, h5py.Group) or axis not in g:
+                    continue
+                coords = np.asarray(g[axis])
+                fields = {k: np.asarray(v) for k, v in g.items() if k != axis and np.shape(v) == coords.shape}
+                found.setdefault(group, {})[name] = (str(axis), coords, fields)
+    return found
+
+
+def scene_figures(run: RunDir, domains) -> list[Path]:
+    """Per profile group, every domain's fields on one axis (references dashed, overlaps shaded):
+    RUN/scene_<group>.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for group, by_domain in profiles(run, domains).items():
+        fig, ax = plt.subplots(figsize=(6, 4))
+        spans = []
+        for name, (axis, x, fields) in by_domain.items():
+            spans.append((x.min(), x.max()))
+            for field, values in fields.items():
+                ref = field.endswith(REFERENCE_SUFFIXES)
+                ax.plot(x, values, "--" if ref else "-", lw=1 if ref else 1.5, label=f"{name}: {field}")
+        for i, (lo, hi) in enumerate(spans):
+            for lo2, hi2 in spans[i + 1:]:
+                if min(hi, hi2) > max(lo, lo2):
+                    ax.axvspan(max(lo, lo2), min(hi, hi2), color="0.85", zorder=0)
+        ax.set_xlabel(axis)
+        ax.set_title(f"{group}: every domain (overlaps shaded, references dashed)")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = run.path / f"scene_{group}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def render(run: RunDir, summary: dict, scenes: list[Path] = ()) -> str:
     """The page as text."""
     esc = html.escape
     parts = [f"<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>{esc(summary['case'])}</title>"
@@ -62,6 +120,9 @@ def render(run: RunDir, summary: dict) -> str:
               _table(["domain", "solver", "ranks", "steps", "wall s", "start-up s", "coupling s",
                       "coupling share (after start-up)"], rows, "cost")]
     parts.append("<h2>Figures</h2>")
+    if scenes:
+        parts.append("<h3>the coupled scene</h3>" + "".join(
+            f'<img src="{esc(p.relative_to(run.path).as_posix())}" alt="{esc(p.stem)}">' for p in scenes))
     for name in summary["domains"]:
         pngs = sorted(run.domain(name).glob("*.png"))
         parts.append(f"<h3>{esc(name)}</h3>")
@@ -78,5 +139,5 @@ def write_report(run_dir: str | Path) -> Path:
     if summary is None:
         raise ConfigError(f"{run.summary_file}: no summary here; `couplet report` takes the folder of a finished run")
     out = run.path / "report.html"
-    RunDir.write_text(out, render(run, summary))
+    RunDir.write_text(out, render(run, summary, scene_figures(run, summary["domains"])))
     return out
