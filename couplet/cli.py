@@ -113,9 +113,10 @@ def _launcher(args):
 
 
 def strict_failures(summary: dict) -> list[str]:
-    """The [metrics] checks a run did not meet, named: failing values and metrics nobody reported."""
+    """The [metrics] checks a run did not meet, named: failing values and metrics nobody reported
+    (a check that does not apply to an overridden run, pass None, is neither)."""
     failing = [f"{k} = {c['value']!r} failed" for k, c in summary["checks"].items()
-               if not c["pass"] and c["value"] is not None]
+               if c["pass"] is False and c["value"] is not None]
     return failing + [f"{k} missing" for k, c in summary["checks"].items() if c["value"] is None]
 
 

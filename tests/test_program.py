@@ -114,7 +114,8 @@ def test_who_died_matches_the_pid_of_mpiexecs_report():
 
 def test_strict_failures_name_failing_and_missing_metrics():
     summary = {"checks": {"err": {"value": 0.2, "pass": False}, "ok": {"value": 0.0, "pass": True},
-                          "gone": {"value": None, "pass": False}}}
+                          "gone": {"value": None, "pass": False},
+                          "overridden": {"value": 5.0, "pass": None, "note": "not applicable"}}}
     assert strict_failures(summary) == ["err = 0.2 failed", "gone missing"]
 
 

@@ -154,7 +154,7 @@ def test_pressure_correction_errors_name_the_key(tmp_path):
 
 def test_push_band_is_validated_at_load():
     for bad in ("0.0", "-0.1", "inf"):
-        with pytest.raises(ConfigError, match=r"domains\.coarse\.params\.push_band.*finite (distance > 0|number)"   # inf: refused at --set):
+        with pytest.raises(ConfigError, match=r"domains\.coarse\.params\.push_band.*finite (distance > 0|number)"):   # inf: at --set
             load_case("sph-couette-transient", [f"domains.coarse.params.push_band={bad}"])
     load_case("sph-couette-transient", ["domains.coarse.params.push_band=0.3"])
 

@@ -100,7 +100,8 @@ def render(run: RunDir, summary: dict, scenes: list[Path] = ()) -> str:
     rows = []
     for key, check in summary.get("checks", {}).items():
         ref = ", ".join(f"{'value' if k == 'reference' else k} = {_number(check[k])}" for k in REFERENCE_KEYS if k in check)
-        verdict = ("missing" if check["value"] is None else "pass" if check["pass"] else "FAIL")
+        verdict = ("missing" if check["value"] is None else "n/a (overridden)" if check["pass"] is None
+                   else "pass" if check["pass"] else "FAIL")
         cls = "pass" if verdict == "pass" else "fail"
         rows.append([esc(key), _number(check["value"]), ref, f'<span class="{cls}">{verdict}</span>'])
     parts += ["<h2>Checks</h2>", _table(["metric", "value", "reference", "result"], rows, "checks")]
