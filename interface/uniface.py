@@ -15,6 +15,7 @@ the samplers see a periodic box (geometry.PeriodicBox).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections import OrderedDict
@@ -22,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import CouplingError, CouplingTimeout, PeerFinished
+from .errors import CouplingError, CouplingTimeout, PeerFinished, SamplingError
 from .frames import Frame, FrameLog
 from .geometry import Box, PeriodicBox, Span, spans_meet
 from .spatial import SpatialSampler
@@ -51,7 +52,7 @@ class Uniface:
         if not (timeout > 0):
             raise ValueError(f"Uniface {uri}: timeout must be > 0 seconds, got {timeout!r}")
         if endpoint is None:
-            endpoint = _connect(scheme, domain, [name], timeout, hub, rank, size)[name]
+            endpoint = _connect(scheme, domain, [name], timeout, hub, rank, size, {name: dim})[name]
         self.uri, self.domain, self.name, self.dim, self.timeout = uri, domain, name, dim, float(timeout)
         self._ep = endpoint
         self.peer_domain = endpoint.peer_domain
@@ -282,19 +283,31 @@ class Uniface:
         if not isinstance(spatial, SpatialSampler) or not isinstance(temporal, TemporalSampler):
             raise ValueError(f"{what}: expected a spatial and a temporal sampler, got {spatial!r}, {temporal!r}")
         stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch"))
-        idx, weights = temporal.weights(stamps, t)
-        groups: dict[Any, list] = {}      # frames on the same points: (weight, frames, values) per stamp
-        for j, w in zip(idx, weights):
-            fs = frames(stamps[j])
-            key = tuple((f.peer, id(f.points)) for f in fs)
-            vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
-            groups.setdefault(key, []).append((w, fs, vals))
-        out = None
-        for key, parts in groups.items():
-            part = self._sample(name, key, query, spatial, parts)
-            out = part if out is None else out + part
+        with self._sampling_context(what, name, t):
+            idx, weights = temporal.weights(stamps, t)
+            groups: dict[Any, list] = {}      # frames on the same points: (weight, frames, values) per stamp
+            for j, w in zip(idx, weights):
+                fs = frames(stamps[j])
+                key = tuple((f.peer, id(f.points)) for f in fs)
+                vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
+                groups.setdefault(key, []).append((w, fs, vals))
+            out = None
+            for key, parts in groups.items():
+                part = self._sample(name, key, query, spatial, parts)
+                out = part if out is None else out + part
         self.seconds["fetch"] += time.perf_counter() - t0
         return out if self._vector.get(name) else out[:, 0]
+
+    @contextlib.contextmanager
+    def _sampling_context(self, what: str, name: str, t: float):
+        """Re-raise a sampler's SamplingError naming the interface, field, time and the stamps held."""
+        try:
+            yield
+        except SamplingError as exc:
+            held = self._log.stamps(name)
+            shown = (f"{held.min():g} .. {held.max():g} ({held.size} stamps)" if held.size else "none")
+            raise SamplingError(f"{what} from domain {self.peer_domain!r} at t = {t:g}: {exc};"
+                                f" stamps held for {name!r}: {shown}") from None
 
     def _select(self, name: str, t: float, temporal: TemporalSampler, what: str, iteration: int = 0):
         tq = t
@@ -386,7 +399,8 @@ class Uniface:
         temporal = temporal or ExactTime()
         t = self._time(t, what)
         stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch_values"))
-        idx, _ = temporal.weights(stamps, t)
+        with self._sampling_context(what, name, t):
+            idx, _ = temporal.weights(stamps, t)
         fs = frames(stamps[idx[0]])
         return np.concatenate([f.points if which == 0 else f.values for f in fs])
 
@@ -445,14 +459,16 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return a.size == 0 or (a[0, 0] == b[0, 0] and bool((a == b).all()))
 
 
-def _connect(scheme, domain, names, timeout, hub, rank, size) -> dict[str, Endpoint]:
+def _connect(scheme, domain, names, timeout, hub, rank, size, dims=None) -> dict[str, Endpoint]:
+    """Endpoints of the named interfaces; `dims` (name -> dim) must match the peer's at open."""
+    dims = dims or {}
     if scheme == "inproc" or hub is not None:
         if hub is None:
             raise ValueError("inproc:// interfaces need hub=Hub() (couplet.interface.transport.inproc.Hub)")
-        return {n: hub.connect(domain, n, rank, size, timeout) for n in names}
+        return {n: hub.connect(domain, n, rank, size, timeout, dims.get(n)) for n in names}
     from .transport import mpi
 
-    return mpi.open_endpoints(domain, names, timeout)
+    return mpi.open_endpoints(domain, names, timeout, dims)
 
 
 def create_unifaces(domain: str, names: list[str], dim: int | dict[str, int] = 3, timeout: float = 60.0, *,
@@ -465,7 +481,7 @@ def create_unifaces(domain: str, names: list[str], dim: int | dict[str, int] = 3
     if len(set(names)) != len(names):
         raise ValueError(f"create_unifaces({domain!r}): interface names repeat: {names}")
     scheme = "inproc" if hub is not None else "mpi"
-    endpoints = _connect(scheme, domain, names, timeout, hub, rank, size)
+    endpoints = _connect(scheme, domain, names, timeout, hub, rank, size, dims)
     return {n: Uniface(f"{scheme}://{domain}/{n}", dims[n], timeout, endpoint=endpoints[n]) for n in names}
 
 

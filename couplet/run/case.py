@@ -11,9 +11,13 @@ plain data the launcher writes to RUN/case.json for the programs to read
 """
 from __future__ import annotations
 
+import ast
 import copy
 import dataclasses
+import datetime
 import importlib
+import importlib.util
+import math
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -137,6 +141,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         parsed = tomllib.loads(f"v = {value}")["v"]
     except tomllib.TOMLDecodeError:
         parsed = value
+    if isinstance(parsed, float) and not math.isfinite(parsed):
+        raise ConfigError(f"--set {text}: {key.strip()}: expected a finite number, found {value.strip()}")
     return key.strip().split("."), parsed
 
 
@@ -167,11 +173,27 @@ def load_case(path_or_name: str | Path | None = None, overrides: list[str] | Non
     return from_dict(raw, path.parent.name, file, overrides, path.parent)
 
 
+def _refuse_unsupported_values(table: Any, where: Where) -> None:
+    """TOML dates and times, NaN and inf have no meaning in a case (and no JSON form): name the key."""
+    if isinstance(table, dict):
+        for key, value in table.items():
+            _refuse_unsupported_values(value, where.key(key))
+    elif isinstance(table, list):
+        for i, value in enumerate(table):
+            _refuse_unsupported_values(value, where.key(i))
+    elif isinstance(table, (datetime.date, datetime.time)):   # datetime is a date
+        raise where.error(f"a TOML date/time value ({table}) is not a case value; quote it as a string"
+                          " if it is a label")
+    elif isinstance(table, float) and not math.isfinite(table):
+        raise where.error(f"expected a finite number, found {table}")
+
+
 def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = None,
               case_dir: Path | None = None) -> Case:
     case_dir = Path(case_dir) if case_dir is not None else Path(file).parent
     raw = apply_overrides(raw, overrides or [], file)
     top = Where(file)
+    _refuse_unsupported_values(raw, top)
     check_keys(raw, ["run", "domains", "interfaces", "metrics", *CASE_TABLES], top)
     for key in ("run", "domains"):
         if key not in raw:
@@ -257,6 +279,31 @@ def solver_params_class(module: str):
         raise
 
 
+def script_params_class(script: Path, where: Where):
+    """The `Params` dataclass a program script declares, or None when it declares none.
+
+    The source is read first (nothing runs): only a script with a top-level `class Params` is
+    imported, as a module named after the file rather than `__main__`, so a program written to the
+    contract (couplet.run.program) does not start. Raw interface programs are never imported."""
+    try:
+        tree = ast.parse(script.read_text(), str(script))
+    except SyntaxError as exc:
+        raise where.error(f"program {str(script)!r} is not valid Python: {exc}") from None
+    if not any(isinstance(node, ast.ClassDef) and node.name == "Params" for node in tree.body):
+        return None
+    guarded = any(isinstance(node, ast.If) and "__main__" in ast.unparse(node.test) for node in tree.body)
+    if not guarded:
+        raise where.error(f"program {str(script)!r} defines Params but starts at import: put its start under"
+                          " `if __name__ == \"__main__\":` so `couplet check` can read Params without running it")
+    spec = importlib.util.spec_from_file_location(f"couplet_program_{script.stem}", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    cls = module.Params
+    if not dataclasses.is_dataclass(cls):
+        raise where.error(f"program {str(script)!r}: Params must be a dataclass")
+    return cls
+
+
 def known_solvers() -> list[str]:
     """The solver programs of couplet (folders of couplet.solvers with a __main__)."""
     return sorted(p.name for p in SOLVERS_DIR.iterdir() if (p / "__main__.py").is_file())
@@ -272,6 +319,9 @@ def _domain(name: str, table: dict, where: Where, case_dir: Path) -> DomainConfi
             raise where.key("solver").error(f"program {str(script)!r} does not exist")
         if not isinstance(dom.params, dict):
             raise where.key("params").error("expected a table")
+        params_cls = script_params_class(script, where.key("solver"))
+        if params_cls is not None:
+            dom.params = parse(params_cls, dom.params, where.key("params"))
         return dom
     if dom.solver.startswith("couplet.solvers.") or "." not in dom.solver:
         base = dom.module

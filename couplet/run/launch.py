@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -27,28 +26,27 @@ from pathlib import Path
 from couplet.solvers.common.rundir import RunDir
 
 from .case import Case, load_case
+from .launchers import Launcher, multi_prog_text
+from .processes import domain_pids, who_died
 
 log = logging.getLogger("couplet.launch")
 
 
 def mpiexec() -> str:
     """The mpiexec beside this Python (the mpich wheel puts it there), else the one on PATH."""
-    here = Path(sys.executable).parent / "mpiexec"
-    found = str(here) if here.exists() else shutil.which("mpiexec")
-    if not found:
-        raise FileNotFoundError("mpiexec not found: install the 'mpich' wheel (pip install mpich) or an MPI")
-    return found
+    return Launcher().executable()
 
 
-def build_command(case: Case, config: Path, run_dir: Path) -> list[str]:
-    """The mpiexec MPMD command line: one `-n RANKS python PROGRAM CONFIG --domain D --out RUN` per domain."""
-    cmd = [mpiexec()]
-    for i, (name, dom) in enumerate(case.domains.items()):
-        if i:
-            cmd.append(":")
-        cmd += ["-n", str(dom.ranks), sys.executable, *dom.program(case.dir), str(config),
-                "--domain", name, "--out", str(run_dir)]
-    return cmd
+def programs(case: Case, config: Path, run_dir: Path) -> list[tuple[int, list[str]]]:
+    """Per domain, in the case's order: (ranks, `python PROGRAM CONFIG --domain D --out RUN`)."""
+    return [(dom.ranks, [sys.executable, *dom.program(case.dir), str(config), "--domain", name, "--out", str(run_dir)])
+            for name, dom in case.domains.items()]
+
+
+def build_command(case: Case, config: Path, run_dir: Path, launcher: Launcher | None = None) -> list[str]:
+    """The job's command line: mpiexec MPMD (`-n RANKS python PROGRAM ...` per domain) or srun --multi-prog."""
+    launcher = launcher or Launcher()
+    return launcher.command(programs(case, config, run_dir), RunDir(run_dir).multi_prog_file)
 
 
 def default_out(case: Case) -> Path:
@@ -93,7 +91,7 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 def run_case(case: Case | str | Path | None = None, out: str | Path | None = None,
-             overrides: list[str] | None = None, quiet: bool = False) -> dict:
+             overrides: list[str] | None = None, quiet: bool = False, launcher: Launcher | None = None) -> dict:
     """Run a case as one MPMD job and return (and write) its summary."""
     if not isinstance(case, Case):
         case = load_case(case, overrides)
@@ -103,7 +101,11 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     run.path.mkdir(parents=True, exist_ok=True)
     run.clear_reports()
     config = write_resolved(case, run.case_file)
-    cmd = build_command(case, config.resolve(), run.path.resolve())
+    launcher = launcher or Launcher.choose()
+    cmd = build_command(case, config.resolve(), run.path.resolve(), launcher)
+    if launcher.kind == "srun":
+        run.write_text(run.multi_prog_file, multi_prog_text(programs(case, config.resolve(), run.path.resolve()),
+                                                            list(case.domains)))
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     say = (lambda *a, **kw: None) if quiet else (lambda msg, **kw: print(msg, file=sys.stderr, **kw))
     say(" ".join(cmd))
@@ -112,11 +114,14 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     status, error = "ok", None
     with open(run.job_log, "w") as job_log:
         proc = subprocess.Popen(cmd, stdout=job_log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        pids, ranks = {}, sum(d.ranks for d in case.domains.values())
         try:
             last = 0.0
             tty = sys.stderr.isatty()
             while proc.poll() is None:
                 time.sleep(0.2)
+                if len(pids) < ranks:   # until every rank is seen: which PID runs which domain
+                    pids.update(domain_pids(proc.pid))
                 now = time.perf_counter()
                 if now - last > (0.5 if tty else 5.0):
                     last = now
@@ -151,20 +156,25 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         elif rc != 0:
             silent = [n for n in case.domains if "steps" not in domains[n]]
             status = "failed"
-            error = (f"mpiexec exited with code {rc}; domain(s) {silent} wrote no result"
-                     f" (see {run.job_log})")
+            died = who_died(run.job_log.read_text(errors="replace"), pids)
+            error = (f"{died} (see {run.job_log})" if died else
+                     f"mpiexec exited with code {rc}; domain(s) {silent} wrote no result (see {run.job_log})")
     checks = {}
     for key, check in case.metrics.items():
         value = metrics.get(key)
-        checks[key] = {"value": value, "pass": value is not None and check.passes(value),
-                       **{k: v for k, v in vars(check).items() if v not in (None, 0.0, [])}}
+        # the measured value is "value"; a check's own `value = X` (with rtol/atol) is its "reference"
+        tolerances = {("reference" if k == "value" else k): v for k, v in vars(check).items()
+                      if v not in (None, 0.0, [])}
+        checks[key] = {**tolerances, "value": value, "pass": value is not None and check.passes(value)}
         changed = check.overridden_by(case.overrides)
         if changed:                  # the reference does not hold for this run: neither pass nor fail
             checks[key].update({"pass": None, "note": f"not applicable to the overridden run (--set {changed})"})
+    missing = [f"metric {k!r} is listed in [metrics] of {case.file} but no domain reported it"
+               for k in case.metrics if k not in metrics] if status == "ok" else []
     cpu = sum(d.get("cpu_s", 0.0) for d in domains.values())
     summary = {"case": case.name, "status": status, "wall_s": wall, "cpu_s": cpu, "warnings": warnings,
                "domains": domains, "metrics": metrics,
-               "checks": checks, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
+               "checks": checks, "check_errors": missing, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
     run.write_json(run.summary_file, summary, indent=1, default=str)
     summary["out"] = str(run.path)
     return summary
