@@ -5,12 +5,37 @@ The TOML key of `lambda_` is `lambda` (couplet.solvers.common.params maps a trai
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
 from couplet.solvers.common.params import require
+
+
+CONSTRAINT_NAMES = ("none", "relaxation", "maxwell_buffer", "flux", "least_constraint")
+
+
+@dataclass
+class CouplingParams:
+    """The hybrid mode (constraint != "none"): the box's top y = box[1] is a truncation line inside
+    the fluid, the layer [box[1] - layer, box[1]) is constrained to the continuum's velocity (or
+    stress), and cell averages of v_x over each dt_comm go to the continuum (solvers/dpd/hybrid.py).
+    Case coordinates: y_case = y - wall_thickness (0 at the bottom wall's surface)."""
+
+    constraint: Literal["none", "relaxation", "maxwell_buffer", "flux", "least_constraint"] = "none"
+    eps: float = 0.02                   # relaxation rate per step (O'Connell & Thompson); 0 < eps <= 1
+    layer: float = 1.0                  # width of the constraint layer below the truncation line
+    bin: float = 1.0                    # width of the cells whose mean velocity is sent
+    t_equil: float = 100.0              # equilibration at rest before the coupled time 0 (the adaptive force iterates)
+    u_wall: float = 0.0                 # velocity of the bottom wall (x)
+
+    def __post_init__(self):
+        require(0.0 < self.eps <= 1.0, "coupling.eps",
+                f"must be in (0, 1] (eps > 1 overshoots the target every step), got {self.eps}")
+        require(self.layer > 0, "coupling.layer", f"must be > 0, got {self.layer}")
+        require(self.bin > 0, "coupling.bin", f"must be > 0, got {self.bin}")
+        require(self.t_equil >= 0, "coupling.t_equil", f"must be >= 0, got {self.t_equil}")
 
 
 @dataclass
@@ -54,6 +79,7 @@ class Params:
     checkpoint_every: float | None = None  # time between checkpoints (RUN_DIR/DOMAIN/checkpoint.h5)
     restart: str | None = None          # continue from this checkpoint file
     plots: bool = True
+    coupling: CouplingParams = field(default_factory=CouplingParams)   # hybrid particle-continuum mode
 
     def __post_init__(self):
         require(len(self.box) == 3 and all(b > 0 for b in self.box), "box",
@@ -99,6 +125,17 @@ class Params:
                 f"must be > 0, got {self.snapshot_every}")
         require(self.checkpoint_every is None or self.checkpoint_every > 0, "checkpoint_every",
                 f"must be > 0, got {self.checkpoint_every}")
+        if self.hybrid:
+            c = self.coupling
+            require(self.walls, "walls", "the hybrid mode (coupling.constraint) needs walls = true (the bottom wall)")
+            region = self.box[1] - self.wall_thickness
+            require(region >= self.rc + c.layer, "box",
+                    f"the particle region (box[1] - wall_thickness = {region:g}) must be at least rc + coupling.layer"
+                    f" = {self.rc + c.layer:g} thick (the boundary force and the constraint layer)")
+
+    @property
+    def hybrid(self) -> bool:
+        return self.coupling.constraint != "none"
 
     @property
     def dt_safe(self) -> float:

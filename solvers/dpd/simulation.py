@@ -32,7 +32,8 @@ SHARDLOW_SEED_SALT = 0x5EED5EED
 
 
 class DPDSimulation:
-    def __init__(self, params, comm=None, seed: int = 1, timeout: float = 120.0, log=None, restart=None):
+    def __init__(self, params, comm=None, seed: int = 1, timeout: float = 120.0, log=None, restart=None,
+                 truncation=None):
         P = self.params = params
         self.seed = int(seed)
         self.log = log or logging.getLogger("couplet.dpd")
@@ -69,7 +70,9 @@ class DPDSimulation:
         self.walls = None
         if P.walls:
             self.walls = Walls(P.box, P.wall_thickness, P.rc, P.wall_velocity, P.wall_reflection == "bounce-back",
-                               P.wall_force_bins, P.wall_tolerance, P.kT, P.wall_force == "adaptive")
+                               P.wall_force_bins, P.wall_tolerance, P.kT, P.wall_force == "adaptive",
+                               truncation=truncation)
+        self.constraint = None              # a particles.constraints.Constraint (hybrid mode) acts each step
         self.step_count = 0
         self.virial_always = False          # set to sum the virial on every step (thermo() at any step)
         self.stress_profiles = True         # per-particle virial on measuring steps (stress profiles)
@@ -174,6 +177,8 @@ class DPDSimulation:
             p.f[: p.n, 0] += g * fluid
         if self.walls is not None:
             self.walls.apply(p, self.n_fluid)
+        if self.constraint is not None:
+            self.constraint.forces(self)
 
     def step(self) -> None:
         P, sysm = self.params, self.system
@@ -191,6 +196,8 @@ class DPDSimulation:
         self.step_count += 1
         self.forces(refresh_at=self.t)
         integrate.kick(p.v, p.f, p.n, P.dt, inv_m, self.mobile, p.type)
+        if self.constraint is not None:
+            self.constraint.after_step(self)
 
     # ------------------------------------------------------------------ measurements
     def thermo(self) -> dict:

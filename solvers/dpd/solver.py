@@ -31,6 +31,10 @@ from .simulation import DPDSimulation
 
 
 def run(ctx) -> dict:
+    if ctx.params.hybrid:                  # coupled to a continuum program (solvers/dpd/hybrid.py)
+        from .hybrid import run_hybrid
+
+        return run_hybrid(ctx)
     return run_dpd(ctx.params, ctx.run, ctx.out, ctx.comm, ctx.log, ctx)
 
 

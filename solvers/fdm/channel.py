@@ -55,6 +55,10 @@ class Channel1D:
 def run_channel(ctx) -> dict:
     """The FDM channel program (problem = "channel"); coupling as in the spectral channel program."""
     c = ctx.params.channel
+    if c.bottom == "particles":            # the continuum part of a hybrid particle-continuum case
+        from .particle_channel import run_particle_channel
+
+        return run_particle_channel(ctx)
     t_end = ctx.run.t_end
     dt = c.dt or (0.4 * (c.L / c.ny) ** 2 / c.nu if c.scheme == "explicit" else (ctx.run.dt_comm or t_end / 100))
     if ctx.run.dt_comm is not None:

@@ -21,9 +21,17 @@ class ChannelParams:
     scheme: Literal["explicit", "implicit", "cn"] = "cn"
     dt: float | None = None            # default: explicit 0.4 h^2/nu; implicit run.dt_comm or t_end/100
     probe: float | None = None         # report u at this height (metric u_probe)
+    bottom: Literal["wall", "particles"] = "wall"   # particles: u_bottom from a particle program's cell means
+    y0: float = 0.0                    # case coordinate of the grid's y = 0 (bottom = "particles": inside the overlap)
+    density: float = 1.0               # mass density: the stress sent to a peer is density nu du/dy
+    windows: int = 3                   # bottom = "particles": exchange intervals averaged around each reported time
+    times: list[float] = field(default_factory=lambda: [0.02, 0.1])   # ... at t nu / H^2 (H = y0 + L), and steady
 
     def __post_init__(self):
         require(self.ny >= 2, "ny", f"must be >= 2, got {self.ny}")
+        require(self.y0 >= 0, "y0", f"must be >= 0, got {self.y0}")
+        require(self.density > 0, "density", f"must be > 0, got {self.density}")
+        require(self.windows >= 1, "windows", f"must be >= 1, got {self.windows}")
         require(self.L > 0 and self.nu > 0, "nu", f"L and nu must be > 0, got L = {self.L}, nu = {self.nu}")
         require(self.dt is None or self.dt > 0, "dt", f"must be > 0, got {self.dt}")
         if self.scheme == "explicit" and self.dt is not None:

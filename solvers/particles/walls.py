@@ -14,6 +14,10 @@ from the wall), and each iteration raises U_k by alpha kT ln(rho_k / rho_bulk) (
 response, the right one on scales below rc and a damped one on longer scales (where a dense
 fluid responds as c^2 = dp/drho >> kT), so the iteration is stable. Iterated during the
 equilibration; `last_flatness` is max |rho_k / rho_bulk - 1| of the latest iteration.
+
+With `truncation` (a boundaries.TruncationLine) the top is not a wall but the end of a particle
+domain inside the fluid: no top frozen layer, y_hi = the line, specular reflection and the boundary
+pressure force there, and the adaptive slabs below it correct what F_w(h) leaves.
 """
 from __future__ import annotations
 
@@ -87,11 +91,12 @@ class Walls:
     """Geometry, frozen layers and the adaptive force of two walls normal to y."""
 
     def __init__(self, box, thickness, rc, velocity=(0.0, 0.0), bounce_back=True, bins=10,
-                 tolerance=0.02, kT=1.0, adaptive=True):
+                 tolerance=0.02, kT=1.0, adaptive=True, truncation=None):
         self.box = np.asarray(box, float)
         self.thickness = float(thickness)
+        self.truncation = truncation
         self.y_lo = self.thickness
-        self.y_hi = self.box[1] - self.thickness
+        self.y_hi = self.box[1] - self.thickness if truncation is None else truncation.y_t
         self.width = float(rc)
         self.u = (float(velocity[0]), float(velocity[1]))
         self.bounce_back = bool(bounce_back)
@@ -114,7 +119,8 @@ class Walls:
         area = self.box[0] * self.box[2]
         n_layer = int(round(rho * area * self.thickness))
         out_x, out_v = [], []
-        for k, (y0, u) in enumerate(((0.0, self.u[0]), (self.y_hi, self.u[1]))):
+        layers = ((0.0, self.u[0]),) if self.truncation else ((0.0, self.u[0]), (self.y_hi, self.u[1]))
+        for y0, u in layers:
             x = rng.random((n_layer, 3)) * np.array([self.box[0], self.thickness, self.box[2]])
             x[:, 1] += y0
             v = np.zeros((n_layer, 3))
@@ -124,10 +130,15 @@ class Walls:
         return np.concatenate(out_x), np.concatenate(out_v)
 
     def reflect(self, p, fluid_types) -> int:
+        if self.truncation is not None:
+            return (reflect(p.x, p.v, p.type, p.n, fluid_types, self.y_lo, np.inf, self.u[0], self.u[1],
+                            self.bounce_back) + self.truncation.reflect(p, fluid_types))
         return reflect(p.x, p.v, p.type, p.n, fluid_types, self.y_lo, self.y_hi, self.u[0], self.u[1],
                        self.bounce_back)
 
     def apply(self, p, fluid_types) -> None:
+        if self.truncation is not None:
+            self.truncation.apply(p, fluid_types)
         if np.any(self.force):
             add_wall_force(p.x, p.f, p.type, p.n, fluid_types, self.y_lo, self.y_hi, self.width, self.force)
 

@@ -1,0 +1,138 @@
+"""The continuum part of a hybrid particle-continuum channel (channel.bottom = "particles").
+
+The grid covers [y0, y0 + L] in case coordinates: its top is the moving wall, its bottom lies
+inside the particle region (the overlap), where it takes as Dirichlet data the particle program's
+cell mean of v_x (field `u_particle`: [mean, standard error, samples] per cell, averaged over the
+interval just ended, fetched at y0 with the interface's spatial sampler) stamped at the start of
+each interval of run.dt_comm. Each interval boundary it pushes `u_continuum` (u at the nodes) and
+`tau_continuum` (density nu du/dy at the nodes) for the particle program's constraint layer.
+
+It also reports the whole channel's error, since every particle cell mean reaches it: against the
+analytic start-up series on [0, H] (H = y0 + L, wall at rest at 0, u_top at H), over `windows`
+intervals around t nu / H^2 = each of `times` and over the last quarter of the run (steady state),
+the particle cells below y0 and the grid nodes at y >= y0, each as a mean over the same intervals
+as the analytic solution it is compared with. Metrics: max_mean_error (the largest of those, as a
+fraction of |u_top|), mean_error_t<time>, mean_error_steady, and profiles.png.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from couplet.interface.errors import ConfigError
+from couplet.solvers.common.analytic import startup_channel
+from couplet.solvers.common.output import write_fields
+
+from .channel import Channel1D
+
+
+def run_particle_channel(ctx) -> dict:
+    c = ctx.params.channel
+    run = ctx.run
+    dt_comm, t_end = run.dt_comm, run.t_end
+    where = f"{ctx.case.file}: domains.{ctx.domain}.params.channel"
+    if dt_comm is None:
+        raise ConfigError(f"{ctx.case.file}: run.dt_comm: bottom = 'particles' exchanges every dt_comm; none given")
+    windows = round(t_end / dt_comm)
+    if abs(windows * dt_comm - t_end) > 1e-9 * t_end:
+        raise ConfigError(f"{ctx.case.file}: run.dt_comm = {dt_comm:g} must divide run.t_end = {t_end:g}")
+    per = max(1, math.ceil(dt_comm / (c.dt or dt_comm) - 1e-9))
+    ch = Channel1D(c.ny, c.L, c.nu, dt_comm / per, c.scheme)
+    y = c.y0 + ch.y
+    H = c.y0 + c.L
+    sends, receives = ctx.split_fields()
+    if "u_particle" not in receives:
+        raise ConfigError(f"{where}.bottom: 'particles' needs an interface field 'u_particle' from the particle"
+                          f" program; this domain receives {sorted(receives)}")
+    uni_p, cfg_p = receives["u_particle"]
+    pts = y[:, None]
+
+    def exchange(t, u):
+        for uni, name in sends:
+            if name == "u_continuum":
+                uni.push(name, pts, u)
+            elif name == "tau_continuum":
+                uni.push(name, pts, c.density * c.nu * np.gradient(u, ch.h, edge_order=2))
+            else:
+                raise ConfigError(f"{where}: unknown field {name!r} to send (u_continuum, tau_continuum)")
+        for uni in ctx.unifaces.values():
+            uni.commit(t)
+
+    u = np.zeros(c.ny + 1)
+    u[-1] = c.u_top
+    exchange(0.0, u)
+    ctx.started()
+    cells_y, cell_means, grid_means = None, [], []
+    for k in range(windows):
+        t = k * dt_comm
+        ub = float(uni_p.fetch("u_particle", np.array([[c.y0]]), t, cfg_p.spatial, cfg_p.temporal)[0, 0])
+        if k > 0:                   # the particle means of the interval that just ended
+            cells_y = uni_p.fetch_points("u_particle", t)[:, 0]
+            cell_means.append(uni_p.fetch_values("u_particle", t)[:, 0].copy())
+        acc = np.zeros_like(u)
+        for _ in range(per):
+            u = ch.step(u, (ub, c.u_top), c.forcing)
+            acc += u
+        grid_means.append(acc / per)
+        exchange((k + 1) * dt_comm, u)
+        ctx.progress((k + 1) * dt_comm, (k + 1) * per)
+    # the last interval's particle means (stamped t_end)
+    cells_y = uni_p.fetch_points("u_particle", t_end)[:, 0]
+    cell_means.append(uni_p.fetch_values("u_particle", t_end)[:, 0].copy())
+    cell_means, grid_means = np.array(cell_means), np.array(grid_means)
+    below = cells_y < c.y0
+    metrics, curves = {}, []
+    U = abs(c.u_top) or 1.0
+    targets = [(f"t{tau:g}", tau * H * H / c.nu) for tau in c.times]
+    n_last = max(c.windows, windows // 4)
+    for label, t_star in targets + [("steady", None)]:
+        if t_star is None:
+            sel = np.arange(windows - n_last, windows)
+        else:
+            k = min(int(t_star / dt_comm), windows - 1)
+            sel = np.arange(max(0, k - (c.windows - 1) // 2), min(windows, k + c.windows // 2 + 1))
+        sub = np.concatenate([dt_comm * (kk + (np.arange(per) + 1.0) / per) for kk in sel])   # the grid's sample times
+        if t_star is None and t_end * c.nu / H ** 2 < 1.0:
+            ctx.log.warning("fdm: t_end nu / H^2 = %.2f: the 'steady' window is not yet steady", t_end * c.nu / H ** 2)
+        def exact(yy, sub=sub):
+            return np.mean([startup_channel(yy, ts, H, c.nu, 0.0, c.u_top, c.forcing) for ts in sub], axis=0)
+
+        ep, eg = exact(cells_y[below]), exact(y)
+        sp, sg = cell_means[sel][:, below].mean(axis=0), grid_means[sel].mean(axis=0)
+        e_p = float(np.max(np.abs(sp - ep))) / U if below.any() else 0.0
+        e_g = float(np.max(np.abs(sg - eg))) / U
+        metrics[f"mean_error_{label}"] = max(e_p, e_g)
+        metrics[f"mean_error_{label}_particles"] = e_p
+        metrics[f"mean_error_{label}_continuum"] = e_g
+        curves.append((label, sub.mean(), cells_y[below], sp, y, sg, exact))
+    metrics["max_mean_error"] = max(metrics[f"mean_error_{lab}"] for lab, _ in targets + [("steady", None)])
+    metrics["t_end_nu_over_H2"] = t_end * c.nu / H ** 2
+    metrics["steps_per_interval"] = float(per)
+    write_fields(ctx.out, {"profile": ("y", y, {"u": u}), "cells": ("y_cells", cells_y, {"u": cell_means[-1]})},
+                 {"time": t_end})
+    if ctx.rank == 0:
+        _plot(ctx.out / "profiles.png", curves, H, c)
+    return metrics
+
+
+def _plot(path, curves, H, c) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    yy = np.linspace(0.0, H, 200)
+    for i, (label, t, yc, up, yg, ug, exact) in enumerate(curves):
+        col = f"C{i}"
+        ax.plot(exact(yy), yy, "-", color=col, lw=1, label=f"analytic t = {t:.4g}")
+        ax.plot(up, yc, "o", color=col, ms=4, label=f"particles ({label})")
+        ax.plot(ug, yg, "--", color=col, lw=1.5, label=f"FDM ({label})")
+    ax.axhline(c.y0, color="k", lw=0.5, ls=":")
+    ax.set_xlabel("u")
+    ax.set_ylabel("y")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

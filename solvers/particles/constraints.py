@@ -1,0 +1,167 @@
+"""Constraint dynamics: how a particle domain takes the continuum's velocity (or stress) in a layer
+Gamma = [y0, y1) next to its truncation line. One small class per method, one registry:
+
+    CONSTRAINTS["relaxation" | "maxwell_buffer" | "flux" | "least_constraint"]
+
+The continuum gives the velocity u_lo, u_hi at the layer's edges (target V(y) linear between them;
+its layer mean V = (u_lo + u_hi) / 2, along x; zero along y and z) and its shear stress tau_xy at
+the truncation line. <.>_Gamma is a mean over the own fluid particles of the layer on all ranks.
+
+1. relaxation (O'Connell & Thompson, Phys. Rev. E 52, R5792, 1995):
+   dv_i/dt = F_i/m + (eps/dt)(V - <v>_Gamma); 0 < eps <= 1 (0.01-0.02 in the papers).
+2. maxwell_buffer (Hadjiconstantinou & Patera, Int. J. Mod. Phys. C 8, 967, 1997): after every
+   step v_i = V(y_i) + a Maxwellian at kT/m.
+3. flux (Flekkoy, Wagner & Feder, Europhys. Lett. 52, 271, 2000): F_i += tau_xy A lambda(y_i) along
+   x, lambda = g(y_i) / sum_j g(y_j) with the ramp g = (y - y0) / (y1 - y0): the momentum flux the
+   missing fluid sends through the line, put on the particles nearest it.
+4. least_constraint (Nie, Chen, E & Robbins, J. Fluid Mech. 500, 55, 2004):
+   dv_i/dt = F_i/m - <F/m>_Gamma + (1/dt)(V - <v>_Gamma).
+
+Forces are added after the pair forces of each step (`forces`), the Maxwell reset after the step
+(`after_step`); the kernels are numba, one pass over the rows.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def layer_sums(x, v, f, types, wlocal, n, fluid_types, y0, y1):
+    """[count, sum v (3), sum f (3), sum g] over own fluid particles with y0 <= y < y1 (g the flux ramp)."""
+    out = np.zeros(8)
+    for i in range(n):
+        if types[i] >= fluid_types or wlocal[i] < 0.5:
+            continue
+        y = x[i, 1]
+        if y0 <= y < y1:
+            out[0] += 1.0
+            for d in range(3):
+                out[1 + d] += v[i, d]
+                out[4 + d] += f[i, d]
+            out[7] += (y - y0) / (y1 - y0)
+    return out
+
+
+@njit(cache=True)
+def add_layer_force(x, f, types, wlocal, n, fluid_types, y0, y1, df, ramp):
+    """f_i += df on own fluid particles of the layer (times the ramp (y - y0)/(y1 - y0) when `ramp`)."""
+    for i in range(n):
+        if types[i] >= fluid_types or wlocal[i] < 0.5:
+            continue
+        y = x[i, 1]
+        if y0 <= y < y1:
+            w = (y - y0) / (y1 - y0) if ramp else 1.0
+            for d in range(3):
+                f[i, d] += w * df[d]
+
+
+@njit(cache=True)
+def layer_rows(x, types, wlocal, n, fluid_types, y0, y1):
+    out = np.empty(n, np.int64)
+    k = 0
+    for i in range(n):
+        if types[i] < fluid_types and wlocal[i] > 0.5 and y0 <= x[i, 1] < y1:
+            out[k] = i
+            k += 1
+    return out[:k]
+
+
+class Constraint:
+    """The layer, the targets from the continuum, and the rank-summed layer means."""
+
+    name = ""
+    needs = "velocity"            # what the continuum must send: "velocity" or "stress"
+
+    def __init__(self, layer, area: float, mass: float, kT: float, dt: float, seed: int = 1, **params):
+        self.y0, self.y1 = float(layer[0]), float(layer[1])
+        self.area, self.mass, self.kT, self.dt = float(area), float(mass), float(kT), float(dt)
+        self.u_lo = self.u_hi = 0.0
+        self.tau = 0.0
+        self.rng = np.random.default_rng([seed, 0xC0DE])
+        self.applied = 0          # steps the constraint acted on
+
+    def set_target(self, u_lo: float, u_hi: float, tau: float = 0.0) -> None:
+        self.u_lo, self.u_hi, self.tau = float(u_lo), float(u_hi), float(tau)
+
+    @property
+    def target(self) -> np.ndarray:
+        return np.array([0.5 * (self.u_lo + self.u_hi), 0.0, 0.0])
+
+    def _sums(self, sim):
+        p = sim.system.p
+        return sim.dec.allreduce(layer_sums(p.x, p.v, p.f, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1))
+
+    def _add(self, sim, df, ramp=False):
+        p = sim.system.p
+        add_layer_force(p.x, p.f, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1,
+                        np.asarray(df, float), ramp)
+        self.applied += 1
+
+    def forces(self, sim) -> None:
+        """Add the constraint's forces (after the pair forces of a step)."""
+
+    def after_step(self, sim) -> None:
+        """Act on the velocities after a step."""
+
+    def relaxation_steps(self) -> float:
+        """Steps the layer mean needs to relax to the target (for the dt_comm check)."""
+        return 1.0
+
+
+class Relaxation(Constraint):
+    name = "relaxation"
+
+    def __init__(self, *args, eps: float = 0.02, **kw):
+        super().__init__(*args, **kw)
+        self.eps = float(eps)
+
+    def forces(self, sim):
+        s = self._sums(sim)
+        if s[0] > 0:
+            self._add(sim, self.mass * self.eps / self.dt * (self.target - s[1:4] / s[0]))
+
+    def relaxation_steps(self):
+        return 1.0 / self.eps
+
+
+class MaxwellBuffer(Constraint):
+    name = "maxwell_buffer"
+
+    def after_step(self, sim):
+        p = sim.system.p
+        rows = layer_rows(p.x, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1)
+        if len(rows):
+            frac = (p.x[rows, 1] - self.y0) / (self.y1 - self.y0)
+            v = self.rng.normal(0.0, np.sqrt(self.kT / self.mass), (len(rows), 3))
+            v[:, 0] += self.u_lo + (self.u_hi - self.u_lo) * frac
+            p.v[rows] = v
+        self.applied += 1
+
+
+class Flux(Constraint):
+    name = "flux"
+    needs = "stress"
+
+    def forces(self, sim):
+        s = self._sums(sim)
+        if s[7] > 0:
+            self._add(sim, np.array([self.tau * self.area / s[7], 0.0, 0.0]), ramp=True)
+
+
+class LeastConstraint(Constraint):
+    name = "least_constraint"
+
+    def forces(self, sim):
+        s = self._sums(sim)
+        if s[0] > 0:
+            self._add(sim, -s[4:7] / s[0] + self.mass / self.dt * (self.target - s[1:4] / s[0]))
+
+
+CONSTRAINTS: dict[str, type[Constraint]] = {c.name: c for c in (Relaxation, MaxwellBuffer, Flux, LeastConstraint)}
+
+
+def make_constraint(name: str, layer, area, mass, kT, dt, seed=1, eps=0.02) -> Constraint:
+    cls = CONSTRAINTS[name]
+    extra = {"eps": eps} if cls is Relaxation else {}
+    return cls(layer, area, mass, kT, dt, seed=seed, **extra)
