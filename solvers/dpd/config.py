@@ -26,6 +26,7 @@ class CouplingParams:
     constraint: Literal["none", "relaxation", "maxwell_buffer", "flux", "least_constraint"] = "none"
     eps: float = 0.02                   # relaxation rate per step (O'Connell & Thompson); 0 < eps <= 1
     layer: float = 1.0                  # width of the constraint layer below the truncation line
+    sublayers: int = 4                  # slabs of the layer, each driven to the continuum's velocity at its centre
     bin: float = 1.0                    # width of the cells whose mean velocity is sent
     t_equil: float = 100.0              # equilibration at rest before the coupled time 0 (the adaptive force iterates)
     u_wall: float = 0.0                 # velocity of the bottom wall (x)
@@ -34,6 +35,7 @@ class CouplingParams:
         require(0.0 < self.eps <= 1.0, "coupling.eps",
                 f"must be in (0, 1] (eps > 1 overshoots the target every step), got {self.eps}")
         require(self.layer > 0, "coupling.layer", f"must be > 0, got {self.layer}")
+        require(self.sublayers >= 1, "coupling.sublayers", f"must be >= 1, got {self.sublayers}")
         require(self.bin > 0, "coupling.bin", f"must be > 0, got {self.bin}")
         require(self.t_equil >= 0, "coupling.t_equil", f"must be >= 0, got {self.t_equil}")
 

@@ -163,7 +163,8 @@ def run_hybrid(ctx) -> dict:
     sim.stress_profiles = False
     area = P.box[0] * P.box[2]
     layer = (P.box[1] - c.layer, P.box[1])
-    sim.constraint = make_constraint(c.constraint, layer, area, P.mass, P.kT, P.dt, seed=run.seed, eps=c.eps)
+    sim.constraint = make_constraint(c.constraint, layer, area, P.mass, P.kT, P.dt, seed=run.seed, eps=c.eps,
+                                     sublayers=c.sublayers)
     ex = Exchange(ctx, sim, P)
     n_eq = int(round(c.t_equil / P.dt))
     m = measure.Measurements(sim, n_eq + 1, n_eq)            # its adaptive-force schedule, at rest

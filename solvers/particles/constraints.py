@@ -3,9 +3,13 @@ Gamma = [y0, y1) next to its truncation line. One small class per method, one re
 
     CONSTRAINTS["relaxation" | "maxwell_buffer" | "flux" | "least_constraint"]
 
-The continuum gives the velocity u_lo, u_hi at the layer's edges (target V(y) linear between them;
-its layer mean V = (u_lo + u_hi) / 2, along x; zero along y and z) and its shear stress tau_xy at
-the truncation line. <.>_Gamma is a mean over the own fluid particles of the layer on all ranks.
+The continuum gives the velocity u_lo, u_hi at the layer's edges (target V(y) linear between them,
+along x; zero along y and z) and its shear stress tau_xy at the truncation line. <.>_Gamma is a
+mean over the own fluid particles of a sub-layer on all ranks: the layer is cut into `sublayers`
+slabs, each driven to V at its centre. One slab for the whole layer leaves the profile inside it
+free, and it bends there (the stress falls to zero at the reflecting line), so the layer mean
+sits at V while the profile below it does not continue the continuum's (measured: 7 % of U at
+steady state on the reduced Couette case with least constraint).
 
 1. relaxation (O'Connell & Thompson, Phys. Rev. E 52, R5792, 1995):
    dv_i/dt = F_i/m + (eps/dt)(V - <v>_Gamma); 0 < eps <= 1 (0.01-0.02 in the papers).
@@ -27,33 +31,37 @@ from numba import njit
 
 
 @njit(cache=True)
-def layer_sums(x, v, f, types, wlocal, n, fluid_types, y0, y1):
-    """[count, sum v (3), sum f (3), sum g] over own fluid particles with y0 <= y < y1 (g the flux ramp)."""
-    out = np.zeros(8)
+def layer_sums(x, v, f, types, wlocal, n, fluid_types, y0, y1, nsub):
+    """Per sub-layer k of [y0, y1): [count, sum v (3), sum f (3), sum g] of own fluid particles
+    (g the flux ramp (y - y0) / (y1 - y0))."""
+    out = np.zeros((nsub, 8))
     for i in range(n):
         if types[i] >= fluid_types or wlocal[i] < 0.5:
             continue
         y = x[i, 1]
         if y0 <= y < y1:
-            out[0] += 1.0
+            k = min(int((y - y0) / (y1 - y0) * nsub), nsub - 1)
+            out[k, 0] += 1.0
             for d in range(3):
-                out[1 + d] += v[i, d]
-                out[4 + d] += f[i, d]
-            out[7] += (y - y0) / (y1 - y0)
+                out[k, 1 + d] += v[i, d]
+                out[k, 4 + d] += f[i, d]
+            out[k, 7] += (y - y0) / (y1 - y0)
     return out
 
 
 @njit(cache=True)
 def add_layer_force(x, f, types, wlocal, n, fluid_types, y0, y1, df, ramp):
-    """f_i += df on own fluid particles of the layer (times the ramp (y - y0)/(y1 - y0) when `ramp`)."""
+    """f_i += df[k] on own fluid particles of sub-layer k (times the ramp (y - y0)/(y1 - y0) when `ramp`)."""
+    nsub = df.shape[0]
     for i in range(n):
         if types[i] >= fluid_types or wlocal[i] < 0.5:
             continue
         y = x[i, 1]
         if y0 <= y < y1:
+            k = min(int((y - y0) / (y1 - y0) * nsub), nsub - 1)
             w = (y - y0) / (y1 - y0) if ramp else 1.0
             for d in range(3):
-                f[i, d] += w * df[d]
+                f[i, d] += w * df[k, d]
 
 
 @njit(cache=True)
@@ -73,8 +81,10 @@ class Constraint:
     name = ""
     needs = "velocity"            # what the continuum must send: "velocity" or "stress"
 
-    def __init__(self, layer, area: float, mass: float, kT: float, dt: float, seed: int = 1, **params):
+    def __init__(self, layer, area: float, mass: float, kT: float, dt: float, seed: int = 1, sublayers: int = 4,
+                 **params):
         self.y0, self.y1 = float(layer[0]), float(layer[1])
+        self.nsub = int(sublayers)
         self.area, self.mass, self.kT, self.dt = float(area), float(mass), float(kT), float(dt)
         self.u_lo = self.u_hi = 0.0
         self.tau = 0.0
@@ -86,11 +96,20 @@ class Constraint:
 
     @property
     def target(self) -> np.ndarray:
-        return np.array([0.5 * (self.u_lo + self.u_hi), 0.0, 0.0])
+        """[nsub, 3]: V at each sub-layer's centre."""
+        frac = (np.arange(self.nsub) + 0.5) / self.nsub
+        out = np.zeros((self.nsub, 3))
+        out[:, 0] = self.u_lo + (self.u_hi - self.u_lo) * frac
+        return out
 
     def _sums(self, sim):
         p = sim.system.p
-        return sim.dec.allreduce(layer_sums(p.x, p.v, p.f, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1))
+        return sim.dec.allreduce(layer_sums(p.x, p.v, p.f, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1,
+                                            self.nsub))
+
+    @staticmethod
+    def _mean(s, cols):
+        return s[:, cols] / np.maximum(s[:, :1], 1.0)
 
     def _add(self, sim, df, ramp=False):
         p = sim.system.p
@@ -118,8 +137,7 @@ class Relaxation(Constraint):
 
     def forces(self, sim):
         s = self._sums(sim)
-        if s[0] > 0:
-            self._add(sim, self.mass * self.eps / self.dt * (self.target - s[1:4] / s[0]))
+        self._add(sim, self.mass * self.eps / self.dt * (self.target - self._mean(s, slice(1, 4))) * (s[:, :1] > 0))
 
     def relaxation_steps(self):
         return 1.0 / self.eps
@@ -144,9 +162,9 @@ class Flux(Constraint):
     needs = "stress"
 
     def forces(self, sim):
-        s = self._sums(sim)
-        if s[7] > 0:
-            self._add(sim, np.array([self.tau * self.area / s[7], 0.0, 0.0]), ramp=True)
+        g = self._sums(sim)[:, 7].sum()
+        if g > 0:
+            self._add(sim, np.tile([self.tau * self.area / g, 0.0, 0.0], (self.nsub, 1)), ramp=True)
 
 
 class LeastConstraint(Constraint):
@@ -154,14 +172,14 @@ class LeastConstraint(Constraint):
 
     def forces(self, sim):
         s = self._sums(sim)
-        if s[0] > 0:
-            self._add(sim, -s[4:7] / s[0] + self.mass / self.dt * (self.target - s[1:4] / s[0]))
+        self._add(sim, (-self._mean(s, slice(4, 7)) + self.mass / self.dt * (self.target - self._mean(s, slice(1, 4))))
+                  * (s[:, :1] > 0))
 
 
 CONSTRAINTS: dict[str, type[Constraint]] = {c.name: c for c in (Relaxation, MaxwellBuffer, Flux, LeastConstraint)}
 
 
-def make_constraint(name: str, layer, area, mass, kT, dt, seed=1, eps=0.02) -> Constraint:
+def make_constraint(name: str, layer, area, mass, kT, dt, seed=1, eps=0.02, sublayers=4) -> Constraint:
     cls = CONSTRAINTS[name]
     extra = {"eps": eps} if cls is Relaxation else {}
-    return cls(layer, area, mass, kT, dt, seed=seed, **extra)
+    return cls(layer, area, mass, kT, dt, seed=seed, sublayers=sublayers, **extra)
