@@ -113,7 +113,7 @@ class Params:
                 "Lees-Edwards shear and walls exclude each other (walls shear by wall_velocity)")
         require(not self.walls or self.wall_thickness >= self.rc, "wall_thickness",
                 f"must be >= rc = {self.rc:g}, got {self.wall_thickness}")
-        require(not self.walls or self.box[1] - 2 * self.wall_thickness >= 2 * self.rc, "box",
+        require(not self.walls or self.hybrid or self.box[1] - 2 * self.wall_thickness >= 2 * self.rc, "box",
                 f"the channel between the walls (box[1] - 2 wall_thickness) must be at least 2 rc, got {self.box}")
         require(self.gamma_wall is None or self.gamma_wall >= 0, "gamma_wall", f"must be >= 0, got {self.gamma_wall}")
         require(self.wall_force_bins >= 1, "wall_force_bins", f"must be >= 1, got {self.wall_force_bins}")

@@ -21,7 +21,8 @@ adaptive tangential force (usable by DPD and MD; all normal to y).
   deleted particles per interval, so inserted - deleted = change in N is checked, not estimated.
 - **Adaptive tangential force** (`TangentialForce`): F_t = -(C (u - u_BC) + I) w(h), written with
   the minus sign so that it damps (the slide's F_t = C (v_t - v_BC) w(h) with C > 0 amplifies the
-  error), its integral part I adapted each interval: I += C (u - u_BC).
+  error), its integral part I adapted each interval of length T: I += (C^2 T / 4)(u - u_BC), the
+  gain that damps the layer's mean critically (d<u>/dt = F/m: e'' + C e' + (C^2/4) e = 0).
 """
 from __future__ import annotations
 
@@ -248,10 +249,11 @@ def layer_mean_vx(x, v, types, wlocal, n, fluid_types, y_t, width):
 
 class TangentialForce:
     """F_t = -(C e + I) w(h) on particles within `width` of a boundary, e = <v_x> - u_BC over an
-    interval; the integral part I += C e each interval (a PI controller that damps: C > 0)."""
+    interval of length T; the integral part I += (C^2 T / 4) e each interval (a PI controller, C > 0)."""
 
-    def __init__(self, y_t: float, width: float, u_bc: float, gain: float):
+    def __init__(self, y_t: float, width: float, u_bc: float, gain: float, interval: float):
         self.y_t, self.width, self.u_bc, self.gain = float(y_t), float(width), float(u_bc), float(gain)
+        self.k_i = 0.25 * self.gain ** 2 * float(interval)
         self.integral = 0.0
         self.error = 0.0
         self.sum = np.zeros(2)
@@ -269,7 +271,7 @@ class TangentialForce:
         if sums[1] <= 0:
             return float("nan")
         self.error = sums[0] / sums[1] - self.u_bc
-        self.integral += self.gain * self.error
+        self.integral += self.k_i * self.error
         self.history.append(self.error)
         self.sum[:] = 0.0
         return self.error

@@ -1,0 +1,190 @@
+"""Hybrid particle-continuum coupling: particle boundaries, constraint dynamics, the DPD+FDM case."""
+import json
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from couplet.interface.case import load_case
+from couplet.interface.errors import ConfigError
+from couplet.solvers.dpd.config import CouplingParams, Params
+from couplet.solvers.dpd.hybrid import check_schedule, measured_rdf
+from couplet.solvers.particles.boundaries import (OpenBoundary, TangentialForce, boundary_pressure_force,
+                                                  dpd_conservative, virial_excess_pressure)
+from couplet.solvers.particles.constraints import CONSTRAINTS, make_constraint
+from couplet.solvers.particles.state import Particles
+
+# p and kT of the standard DPD fluid (rho 3, a 25, gamma 4.5) with velocity-Verlet at dt = 0.04:
+# LAMMPS, as cases/dpd-equilibrium/README.md lists them (23.84, 1.028)
+P_REF, KT_REF = 23.84, 1.028
+
+
+@pytest.fixture(scope="module")
+def rdf():
+    r, g, p, kT = measured_rdf(Params(), seed=1)
+    return np.concatenate([[0.0], r]), np.concatenate([[0.0], g]), p, kT
+
+
+def test_boundary_pressure_force_integrates_to_the_excess_pressure(rdf):
+    """int_0^rc n F_w(h) dh = p - n kT with the measured g(r): within 1 % of this project's (LAMMPS's)
+    23.84 - 3 x 1.028 (the rest is the dissipative and random pairs' virial at dt = 0.04, which F_w
+    leaves out) and within 0.1 % of the virial integral of the same g; with g = 1 it is 14 % high."""
+    r, g, p, kT = rdf
+    fr = dpd_conservative(r, 25.0, 1.0)
+    h = np.linspace(0.0, 1.0, 401)
+    integral = np.trapezoid(3.0 * boundary_pressure_force(h, r, g, 3.0, fr), h)
+    assert integral == pytest.approx(P_REF - 3.0 * KT_REF, rel=0.01)
+    assert integral == pytest.approx(p - 3.0 * kT, rel=0.01)          # the same run's pressure
+    assert integral == pytest.approx(virial_excess_pressure(r, g, 3.0, fr), rel=1e-3)
+    flat = np.trapezoid(3.0 * boundary_pressure_force(h, r, np.ones_like(g), 3.0, fr), h)
+    assert flat == pytest.approx(2 * np.pi / 3 * 9 * 25 / 20, rel=1e-3)   # (2 pi/3) n^2 a rc^4 / 20 = 23.56
+    assert flat / integral - 1.0 > 0.1
+
+
+def _scene(n=4000, seed=3, layer=(4.0, 5.0)):
+    rng = np.random.default_rng(seed)
+    p = Particles(n)
+    x = rng.random((n, 3)) * [6.0, 5.0, 6.0]
+    p.set_local(x, rng.normal(0.0, 1.0, (n, 3)), np.arange(n), np.zeros(n, np.int32))
+    p.f[:n] = rng.normal(0.0, 5.0, (n, 3))
+    sim = SimpleNamespace(system=SimpleNamespace(p=p), dec=SimpleNamespace(allreduce=lambda a: np.array(a, float)),
+                          n_fluid=1)
+    return sim, p
+
+
+def _sub_means(p, y0=4.0, y1=5.0, nsub=4, what="v"):
+    a = getattr(p, what)[: p.n]
+    y = p.x[: p.n, 1]
+    k = np.floor((y - y0) / (y1 - y0) * nsub).astype(int)
+    return np.array([a[(k == j) & (y >= y0)].mean(axis=0) for j in range(nsub)])
+
+
+def test_constraint_registry_and_each_method():
+    """least_constraint: one full step brings every sub-layer's mean to V exactly (round-off);
+    relaxation: by the fraction eps; flux: the added force sums to tau A; maxwell_buffer: mean V(y)
+    and kT within 4 standard errors; particles outside the layer untouched."""
+    assert sorted(CONSTRAINTS) == ["flux", "least_constraint", "maxwell_buffer", "relaxation"]
+    dt, V = 0.04, (0.2, 0.6)
+    target = 0.2 + 0.4 * (np.arange(4) + 0.5) / 4
+    for name in CONSTRAINTS:
+        sim, p = _scene()
+        f0, v0 = p.f[: p.n].copy(), p.v[: p.n].copy()
+        c = make_constraint(name, (4.0, 5.0), 36.0, 1.0, 1.0, dt, eps=0.1)
+        c.set_target(*V, tau=0.3)
+        before = _sub_means(p)
+        c.forces(sim)
+        outside = p.x[: p.n, 1] < 4.0
+        assert np.array_equal(p.f[: p.n][outside], f0[outside])
+        dv_step = (p.f[: p.n] - f0) * dt                      # what the constraint adds over one step
+        if name == "least_constraint":
+            p.v[: p.n] += p.f[: p.n] * dt                     # a full step's kick with the total force
+            np.testing.assert_allclose(_sub_means(p)[:, 0], target, atol=1e-12)
+            np.testing.assert_allclose(_sub_means(p)[:, 1:], 0.0, atol=1e-12)
+        elif name == "relaxation":
+            p.v[: p.n] += dv_step
+            np.testing.assert_allclose(_sub_means(p)[:, 0] - before[:, 0], 0.1 * (target - before[:, 0]), atol=1e-12)
+        elif name == "flux":
+            assert dv_step[:, 0].sum() / dt == pytest.approx(0.3 * 36.0, rel=1e-12)
+            assert np.abs(dv_step[:, 1:]).max() == 0.0
+        else:
+            assert np.array_equal(p.f[: p.n], f0)
+            c.after_step(sim)
+            assert np.array_equal(p.v[: p.n][outside], v0[outside])
+            inside = ~outside
+            y = p.x[: p.n, 1][inside]
+            resid = p.v[: p.n, 0][inside] - (0.2 + 0.4 * (y - 4.0))
+            assert abs(resid.mean()) < 4.0 / np.sqrt(inside.sum())
+            peculiar = p.v[: p.n][inside] - np.c_[0.2 + 0.4 * (y - 4.0), 0 * y, 0 * y]
+            assert np.mean(peculiar ** 2) == pytest.approx(1.0, abs=4 * np.sqrt(2.0 / (3 * inside.sum())))
+
+
+def test_open_boundary_ledger_is_exact():
+    """Ballistic through-flow upward at v_n = 0.5: inserted at the bottom by flux, deleted beyond the top;
+    per interval inserted - deleted = change in N exactly; the density near n; no two inserted closer
+    than min_distance to anything."""
+    rng = np.random.default_rng(5)
+    box, n = np.array([5.0, 6.0, 5.0]), 3.0
+    n0 = int(n * box.prod())
+    p = Particles(4 * n0)
+    x = rng.random((n0, 3)) * box
+    v = rng.normal(0.0, 0.1, (n0, 3)) + [0.0, 0.5, 0.0]
+    p.set_local(x, v, np.arange(n0), np.zeros(n0, np.int32))
+    inlet = OpenBoundary(0.0, "bottom", box, n, kT=0.01, depth=0.05, min_distance=0.05, seed=2)
+    outlet = OpenBoundary(6.0, "top", box, n, kT=0.01)
+    dt = 0.02
+    inlet.start(p.n_local)
+    mismatch = []
+    for step in range(1, 601):
+        p.x[: p.n] += p.v[: p.n] * dt
+        outlet.delete(p, 1)
+        inlet.delete(p, 1)            # nothing goes out through the inlet at this speed; counted anyway
+        inlet.insert(p, 0.5, [0.0, 0.5, 0.0], dt)
+        if step % 50 == 0:
+            deleted = outlet.ledger["deleted"] + inlet.ledger["deleted"]
+            inlet.ledger["deleted"], outlet.ledger["deleted"] = deleted, 0
+            mismatch.append(inlet.close_interval(p.n_local))
+    assert mismatch == [0] * 12
+    assert sum(i[0] for i in inlet.intervals) == pytest.approx(n * 25.0 * 0.5 * 600 * dt, abs=1.0)
+    assert p.n_local / box.prod() == pytest.approx(n, rel=0.05)
+
+
+def test_tangential_force_damps():
+    """The PI form F_t = -(C e + I) w(h) drives a layer's mean velocity to u_BC against a constant
+    drag (-0.3 per particle, standing in for the fluid's stress): a toy layer without pair forces
+    (v += F dt); the error falls below 1 % of the first interval's, and I balances the drag."""
+    rng = np.random.default_rng(1)
+    n = 600
+    p = Particles(n)
+    p.set_local(rng.random((n, 3)) * [5.0, 1.0, 5.0], rng.normal(0.0, 0.05, (n, 3)), np.arange(n),
+                np.zeros(n, np.int32))
+    t = TangentialForce(1.0, 1.0, u_bc=0.4, gain=2.0, interval=0.2)
+    errors = []
+    for _ in range(40):
+        for _ in range(20):
+            p.f[: n] = 0.0
+            p.f[: n, 0] = -0.3
+            t.apply(p, 1)
+            p.v[: n] += p.f[: n] * 0.01
+            t.sample(p, 1)
+        errors.append(abs(t.adapt(t.sum.copy())))
+    assert errors[-1] < 0.01 * errors[0]
+    assert t.integral == pytest.approx(-0.3, rel=0.01)
+
+
+def test_config_refusals():
+    """A particle region thinner than rc + the layer, eps > 1, and a relaxation time longer than dt_comm."""
+    with pytest.raises(ValueError, match="rc \\+ coupling.layer"):
+        Params(box=(6.0, 2.5, 6.0), walls=True, coupling=CouplingParams(constraint="relaxation", layer=1.0))
+    with pytest.raises(ConfigError, match="eps"):
+        load_case("hybrid-couette-dpd-fdm", ["coupling.eps=1.5"])
+    case = load_case("hybrid-couette-dpd-fdm", ["coupling.eps=0.004"])
+    with pytest.raises(ConfigError, match="relaxation time"):
+        check_schedule(case.domains["dpd"].params, case.run.dt_comm, case.run.t_end)
+    assert check_schedule(load_case("hybrid-couette-dpd-fdm").domains["dpd"].params, 7.2, 7.2 * 10) == 180
+
+
+REDUCED = ["domains.dpd.params.box=[6.0, 6.0, 6.0]", "domains.fdm.params.channel.y0=3.0",
+           "domains.fdm.params.channel.L=10.0", "domains.fdm.params.channel.ny=40", "run.t_end=583.2",
+           "domains.fdm.params.channel.windows=3"]
+
+
+def _run_case(tmp_path, *overrides):
+    args = [sys.executable, "-m", "couplet", "run", "hybrid-couette-dpd-fdm", "--out", str(tmp_path)]
+    for o in (*REDUCED, *overrides):
+        args += ["--set", o]
+    subprocess.run(args, check=True, capture_output=True, timeout=300)
+    return json.loads((tmp_path / "summary.json").read_text())
+
+
+def test_hybrid_couette_reduced(tmp_path):
+    """L_p = 5, H = 13, 6 x 6 area (648 particles), t nu/H^2 = 1, least constraint: mean error within
+    10 % of U at each time (one realisation of 540 fluid particles: the cell means' noise is about
+    0.03-0.05), density near the line flat to 5 %, no particle gained or lost."""
+    flat = _run_case(tmp_path, "coupling.constraint=least_constraint")["metrics"]
+    assert flat["max_mean_error"] < 0.10
+    assert flat["mean_error_steady"] < 0.05
+    assert flat["density_flatness"] < 0.05
+    assert flat["mass_mismatch"] == 0
+    assert (tmp_path / "fdm" / "profiles.png").stat().st_size > 1000
