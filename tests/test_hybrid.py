@@ -62,8 +62,8 @@ def _sub_means(p, y0=4.0, y1=5.0, nsub=4, what="v"):
 
 
 def test_constraint_registry_and_each_method():
-    """least_constraint: one full step brings every sub-layer's mean to V exactly (round-off);
-    relaxation: by the fraction eps; flux: the added force sums to tau A; maxwell_buffer: mean V(y)
+    """least_constraint: one full step brings every sub-layer's tangential mean to V exactly
+    (round-off); relaxation: by the fraction eps (neither touches the normal force); flux: the added force sums to tau A; maxwell_buffer: mean V(y)
     and kT within 4 standard errors; particles outside the layer untouched."""
     assert sorted(CONSTRAINTS) == ["flux", "least_constraint", "maxwell_buffer", "relaxation"]
     dt, V = 0.04, (0.2, 0.6)
@@ -81,10 +81,12 @@ def test_constraint_registry_and_each_method():
         if name == "least_constraint":
             p.v[: p.n] += p.f[: p.n] * dt                     # a full step's kick with the total force
             np.testing.assert_allclose(_sub_means(p)[:, 0], target, atol=1e-12)
-            np.testing.assert_allclose(_sub_means(p)[:, 1:], 0.0, atol=1e-12)
+            np.testing.assert_allclose(_sub_means(p)[:, 2], 0.0, atol=1e-12)
+            np.testing.assert_array_equal(p.f[: p.n, 1], f0[:, 1])        # the normal direction untouched
         elif name == "relaxation":
             p.v[: p.n] += dv_step
             np.testing.assert_allclose(_sub_means(p)[:, 0] - before[:, 0], 0.1 * (target - before[:, 0]), atol=1e-12)
+            np.testing.assert_array_equal(p.f[: p.n, 1], f0[:, 1])
         elif name == "flux":
             assert dv_step[:, 0].sum() / dt == pytest.approx(0.3 * 36.0, rel=1e-12)
             assert np.abs(dv_step[:, 1:]).max() == 0.0
@@ -171,7 +173,7 @@ REDUCED = ["domains.dpd.params.box=[6.0, 6.0, 6.0]", "domains.fdm.params.channel
 
 
 def _run_case(tmp_path, *overrides):
-    args = [sys.executable, "-m", "couplet", "run", "hybrid-couette-dpd-fdm", "--out", str(tmp_path)]
+    args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-dpd-fdm", "--out", str(tmp_path)]
     for o in (*REDUCED, *overrides):
         args += ["--set", o]
     subprocess.run(args, check=True, capture_output=True, timeout=300)

@@ -131,9 +131,11 @@ class Exchange:
         return mean, np.nan_to_num(sem), count
 
     def push(self, t, mean, sem, count):
+        """Rank 0 pushes the rank-summed means (the others commit empty frames)."""
         pts = self.centres[:, None]
-        for uni, name in self.sends:
-            uni.push(name, pts, np.stack([mean, sem, count], axis=1))
+        if self.sim.dec.rank == 0:
+            for uni, name in self.sends:
+                uni.push(name, pts, np.stack([mean, sem, count], axis=1))
         for uni in self.ctx.unifaces.values():
             uni.commit(t)
         self.history.append((t, mean, sem))
@@ -168,9 +170,11 @@ def run_hybrid(ctx) -> dict:
     ex = Exchange(ctx, sim, P)
     n_eq = int(round(c.t_equil / P.dt))
     m = measure.Measurements(sim, n_eq + 1, n_eq)            # its adaptive-force schedule, at rest
+    sim.params = dataclasses.replace(P, body_force=0.0)      # at rest: no body force before time 0
     for _ in range(n_eq):
         sim.step()
         m.after_step()
+    sim.params = P
     sim.walls.counts[:] = 0.0
     sim.walls.samples = 0
     n_before = int(sim.dec.allreduce(np.array([float(sim.system.p.n_local)]))[0])

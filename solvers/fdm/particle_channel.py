@@ -12,7 +12,10 @@ analytic start-up series on [0, H] (H = y0 + L, wall at rest at 0, u_top at H), 
 intervals around t nu / H^2 = each of `times` and over the last quarter of the run (steady state),
 the particle cells below y0 and the grid nodes at y >= y0, each as a mean over the same intervals
 as the analytic solution it is compared with. Metrics: max_mean_error (the largest of those, as a
-fraction of |u_top|), mean_error_t<time>, mean_error_steady, and profiles.png.
+fraction of the velocity scale: |u_top| or the steady peak), mean_error_t<time>, mean_error_steady
+(each also split into _particles and _continuum), flux (the steady window's volume flux per unit
+width: particle cells by the midpoint rule, the grid by the trapezoidal rule) against
+u_top H / 2 + f H^3 / (12 nu) as flux_error, and profiles.png.
 """
 from __future__ import annotations
 
@@ -83,7 +86,8 @@ def run_particle_channel(ctx) -> dict:
     cell_means, grid_means = np.array(cell_means), np.array(grid_means)
     below = cells_y < c.y0
     metrics, curves = {}, []
-    U = abs(c.u_top) or 1.0
+    steady = startup_channel(np.linspace(0.0, H, 201), np.inf, H, c.nu, 0.0, c.u_top, c.forcing)
+    U = max(abs(c.u_top), float(np.max(np.abs(steady))))       # the velocity scale: wall speed or peak
     targets = [(f"t{tau:g}", tau * H * H / c.nu) for tau in c.times]
     n_last = max(c.windows, windows // 4)
     for label, t_star in targets + [("steady", None)]:
@@ -105,6 +109,13 @@ def run_particle_channel(ctx) -> dict:
         metrics[f"mean_error_{label}"] = max(e_p, e_g)
         metrics[f"mean_error_{label}_particles"] = e_p
         metrics[f"mean_error_{label}_continuum"] = e_g
+        if t_star is None:            # volume flux: particle cells below y0 (midpoint rule), the grid above
+            width = cells_y[1] - cells_y[0] if len(cells_y) > 1 else 1.0
+            flux = float(np.sum(sp) * width + np.trapezoid(sg, y))
+            exact_flux = float(np.sum(ep) * width + np.trapezoid(eg, y))
+            analytic_flux = c.u_top * H / 2.0 + c.forcing * H ** 3 / (12.0 * c.nu)
+            metrics.update(flux=flux, flux_analytic=analytic_flux, flux_error=abs(flux / analytic_flux - 1.0),
+                           flux_quadrature_error=abs(exact_flux / analytic_flux - 1.0))
         curves.append((label, sub.mean(), cells_y[below], sp, y, sg, exact))
     metrics["max_mean_error"] = max(metrics[f"mean_error_{lab}"] for lab, _ in targets + [("steady", None)])
     metrics["t_end_nu_over_H2"] = t_end * c.nu / H ** 2

@@ -4,7 +4,8 @@ Gamma = [y0, y1) next to its truncation line. One small class per method, one re
     CONSTRAINTS["relaxation" | "maxwell_buffer" | "flux" | "least_constraint"]
 
 The continuum gives the velocity u_lo, u_hi at the layer's edges (target V(y) linear between them,
-along x; zero along y and z) and its shear stress tau_xy at the truncation line. <.>_Gamma is a
+along x; zero along z; relaxation and least constraint act on x and z only: the normal direction
+is the boundary force's, and removing the layer's mean normal force would undo it) and its shear stress tau_xy at the truncation line. <.>_Gamma is a
 mean over the own fluid particles of a sub-layer on all ranks: the layer is cut into `sublayers`
 slabs, each driven to V at its centre. One slab for the whole layer leaves the profile inside it
 free, and it bends there (the stress falls to zero at the reflecting line), so the layer mean
@@ -75,6 +76,9 @@ def layer_rows(x, types, wlocal, n, fluid_types, y0, y1):
     return out[:k]
 
 
+TANGENTIAL = np.array([1.0, 0.0, 1.0])      # the components relaxation and least constraint act on
+
+
 class Constraint:
     """The layer, the targets from the continuum, and the rank-summed layer means."""
 
@@ -137,7 +141,8 @@ class Relaxation(Constraint):
 
     def forces(self, sim):
         s = self._sums(sim)
-        self._add(sim, self.mass * self.eps / self.dt * (self.target - self._mean(s, slice(1, 4))) * (s[:, :1] > 0))
+        dv = (self.target - self._mean(s, slice(1, 4))) * TANGENTIAL
+        self._add(sim, self.mass * self.eps / self.dt * dv * (s[:, :1] > 0))
 
     def relaxation_steps(self):
         return 1.0 / self.eps
@@ -172,8 +177,8 @@ class LeastConstraint(Constraint):
 
     def forces(self, sim):
         s = self._sums(sim)
-        self._add(sim, (-self._mean(s, slice(4, 7)) + self.mass / self.dt * (self.target - self._mean(s, slice(1, 4))))
-                  * (s[:, :1] > 0))
+        df = -self._mean(s, slice(4, 7)) + self.mass / self.dt * (self.target - self._mean(s, slice(1, 4)))
+        self._add(sim, df * TANGENTIAL * (s[:, :1] > 0))
 
 
 CONSTRAINTS: dict[str, type[Constraint]] = {c.name: c for c in (Relaxation, MaxwellBuffer, Flux, LeastConstraint)}
