@@ -29,7 +29,7 @@ class CouplingParams:
     sublayers: int = 4                  # slabs of the layer, each driven to the continuum's velocity at its centre
     bin: float = 1.0                    # width of the cells whose mean velocity is sent
     t_equil: float = 100.0              # equilibration at rest before the coupled time 0 (the adaptive force iterates)
-    u_wall: float = 0.0                 # velocity of the bottom wall (x)
+    target_time: Literal["linear", "hold"] = "linear"   # the continuum data within an interval
 
     def __post_init__(self):
         require(0.0 < self.eps <= 1.0, "coupling.eps",

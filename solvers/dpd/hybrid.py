@@ -12,7 +12,9 @@ boundary t_k it pushes, stamped t_k, the cell means of v_x over the interval jus
 blocks of the interval, the samples the particle count summed over its steps), and it fetches the
 continuum's `u_continuum` at Gamma's edges (and `tau_continuum`, the shear stress, at the line for
 the flux method) stamped t_k for the next interval: a lagged (Jacobi) exchange, both programs run
-their intervals at the same time.
+their intervals at the same time. Within the interval the target is extrapolated linearly from the
+last two frames (`coupling.target_time = "linear"`; "hold" keeps the frame of t_k): the continuum
+data are smooth, and holding them lags the layer by up to one interval.
 """
 from __future__ import annotations
 
@@ -114,6 +116,7 @@ class Exchange:
                 raise ConfigError(f"{ctx.case.file}: interfaces: the hybrid DPD domain {ctx.domain!r} needs a field"
                                   f" {need!r} from the continuum (constraint {c.constraint!r})")
         self.history = []          # (t, mean, sem) per interval
+        self.last = None           # (t, [u_lo, u_hi, tau]) of the latest fetch
 
     def sample(self):
         p = self.sim.system.p
@@ -140,16 +143,20 @@ class Exchange:
             uni.commit(t)
         self.history.append((t, mean, sem))
 
-    def fetch(self, t, constraint):
+    def fetch(self, t):
+        """The continuum's (u at Gamma's edges, tau at the line) stamped t; and the rate of change
+        from the frame before (zero for the first), for `coupling.target_time = "linear"`."""
         uni, cfg = self.receives["u_continuum"]
         y_t = self.L
         edges = np.array([[y_t - self.P.coupling.layer], [y_t]])
-        u = uni.fetch("u_continuum", edges, t, cfg.spatial, cfg.temporal)
-        tau = 0.0
-        if "tau_continuum" in self.receives and constraint.needs == "stress":
+        now = np.zeros(3)
+        now[:2] = uni.fetch("u_continuum", edges, t, cfg.spatial, cfg.temporal)
+        if "tau_continuum" in self.receives:
             uni, cfg = self.receives["tau_continuum"]
-            tau = float(uni.fetch("tau_continuum", np.array([[y_t]]), t, cfg.spatial, cfg.temporal)[0])
-        constraint.set_target(float(u[0]), float(u[1]), tau)
+            now[2] = float(uni.fetch("tau_continuum", np.array([[y_t]]), t, cfg.spatial, cfg.temporal)[0])
+        rate = np.zeros(3) if self.last is None else (now - self.last[1]) / (t - self.last[0])
+        self.last = (t, now)
+        return now, rate if self.P.coupling.target_time == "linear" else np.zeros(3)
 
 
 def run_hybrid(ctx) -> dict:
@@ -186,9 +193,10 @@ def run_hybrid(ctx) -> dict:
     coupling_s, t_loop = 0.0, time.perf_counter()
     for k in range(windows):
         tc = time.perf_counter()
-        ex.fetch(k * run.dt_comm, sim.constraint)
+        now, rate = ex.fetch(k * run.dt_comm)
         coupling_s += time.perf_counter() - tc
-        for _ in range(n_t):
+        for j in range(n_t):
+            sim.constraint.set_target(*(now + rate * (j + 1) * P.dt))     # the forces of step j are at t_k + (j + 1) dt
             sim.step()
             sim.walls.sample(sim.system.p, sim.n_fluid)
             ex.sample()
@@ -200,6 +208,7 @@ def run_hybrid(ctx) -> dict:
     loop_s = time.perf_counter() - t_loop
     n_after = int(sim.dec.allreduce(np.array([float(sim.system.p.n_local)]))[0])
     counts = sim.dec.allreduce(sim.walls.counts)
+    crossed = float(sim.dec.allreduce(np.array([float(line.crossed)]))[0])
     if sim.dec.rank != 0:
         return {}
     nb = counts.shape[1] - 1
@@ -213,7 +222,7 @@ def run_hybrid(ctx) -> dict:
                  {"time": float(times[-1])})
     np.savez(out / "history.npz", t=times, y=ex.centres, u=means, sem=sems)
     steps = windows * n_t
-    metrics = {"density_flatness": float(np.max(np.abs(top))), "truncation_crossings": float(line.crossed),
+    metrics = {"density_flatness": float(np.max(np.abs(top))), "truncation_crossings": crossed,
                # the truncation reflects: nothing is inserted or deleted, so the count itself must not change
                "mass_mismatch": float(0 - (n_after - n_before)), "inserted": 0.0, "deleted": 0.0,
                "n_particles": float(n_after), "setup_s": setup_s, "loop_s": loop_s,

@@ -24,6 +24,7 @@ class ChannelParams:
     bottom: Literal["wall", "particles"] = "wall"   # particles: u_bottom from a particle program's cell means
     y0: float = 0.0                    # case coordinate of the grid's y = 0 (bottom = "particles": inside the overlap)
     density: float = 1.0               # mass density: the stress sent to a peer is density nu du/dy
+    particle_time: Literal["hold", "linear"] = "hold"   # bottom = "particles": the cell means within an interval
     windows: int = 3                   # bottom = "particles": exchange intervals averaged around each reported time
     times: list[float] = field(default_factory=lambda: [0.02, 0.1])   # ... at t nu / H^2 (H = y0 + L), and steady
 

@@ -4,7 +4,9 @@ The grid covers [y0, y0 + L] in case coordinates: its top is the moving wall, it
 inside the particle region (the overlap), where it takes as Dirichlet data the particle program's
 cell mean of v_x (field `u_particle`: [mean, standard error, samples] per cell, averaged over the
 interval just ended, fetched at y0 with the interface's spatial sampler) stamped at the start of
-each interval of run.dt_comm. Each interval boundary it pushes `u_continuum` (u at the nodes) and
+each interval of run.dt_comm: held through the interval (`particle_time = "hold"`), or
+extrapolated linearly from the two latest means ("linear": no lag for a steadily accelerating
+flow, but the cell means' noise enters amplified). Each interval boundary it pushes `u_continuum` (u at the nodes) and
 `tau_continuum` (density nu du/dy at the nodes) for the particle program's constraint layer.
 
 It also reports the whole channel's error, since every particle cell mean reaches it: against the
@@ -67,15 +69,19 @@ def run_particle_channel(ctx) -> dict:
     exchange(0.0, u)
     ctx.started()
     cells_y, cell_means, grid_means = None, [], []
+    ub_prev = None
     for k in range(windows):
         t = k * dt_comm
         ub = float(uni_p.fetch("u_particle", np.array([[c.y0]]), t, cfg_p.spatial, cfg_p.temporal)[0, 0])
+        # the mean over [t - dt_comm, t] stands at t - dt_comm / 2; "linear" extrapolates from the one before
+        rate = 0.0 if ub_prev is None or c.particle_time == "hold" else (ub - ub_prev) / dt_comm
+        ub_prev = ub
         if k > 0:                   # the particle means of the interval that just ended
             cells_y = uni_p.fetch_points("u_particle", t)[:, 0]
             cell_means.append(uni_p.fetch_values("u_particle", t)[:, 0].copy())
         acc = np.zeros_like(u)
-        for _ in range(per):
-            u = ch.step(u, (ub, c.u_top), c.forcing)
+        for i in range(per):
+            u = ch.step(u, (ub + rate * (0.5 * dt_comm + (i + 1) * dt_comm / per), c.u_top), c.forcing)
             acc += u
         grid_means.append(acc / per)
         exchange((k + 1) * dt_comm, u)
