@@ -104,8 +104,8 @@ def test_constraint_registry_and_each_method():
 
 def test_open_boundary_ledger_is_exact():
     """Ballistic through-flow upward at v_n = 0.5: inserted at the bottom by flux, deleted beyond the top;
-    per interval inserted - deleted = change in N exactly; the density near n; no two inserted closer
-    than min_distance to anything."""
+    per interval inserted - deleted = change in N exactly; the density stays near n; and an insertion
+    keeps min_distance from every particle and from the others it inserts."""
     rng = np.random.default_rng(5)
     box, n = np.array([5.0, 6.0, 5.0]), 3.0
     n0 = int(n * box.prod())
@@ -116,20 +116,34 @@ def test_open_boundary_ledger_is_exact():
     inlet = OpenBoundary(0.0, "bottom", box, n, kT=0.01, depth=0.05, min_distance=0.05, seed=2)
     outlet = OpenBoundary(6.0, "top", box, n, kT=0.01)
     dt = 0.02
-    inlet.start(p.n_local)
-    mismatch = []
+    mismatch, n_start, start = [], p.n_local, (0, 0)
     for step in range(1, 601):
         p.x[: p.n] += p.v[: p.n] * dt
         outlet.delete(p, 1)
         inlet.delete(p, 1)            # nothing goes out through the inlet at this speed; counted anyway
         inlet.insert(p, 0.5, [0.0, 0.5, 0.0], dt)
-        if step % 50 == 0:
-            deleted = outlet.ledger["deleted"] + inlet.ledger["deleted"]
-            inlet.ledger["deleted"], outlet.ledger["deleted"] = deleted, 0
-            mismatch.append(inlet.close_interval(p.n_local))
+        if step % 50 == 0:            # the interval's ledger of both boundaries against the count
+            tot = (inlet.ledger["inserted"] + outlet.ledger["inserted"],
+                   inlet.ledger["deleted"] + outlet.ledger["deleted"])
+            mismatch.append((tot[0] - start[0]) - (tot[1] - start[1]) - (p.n_local - n_start))
+            n_start, start = p.n_local, tot
     assert mismatch == [0] * 12
-    assert sum(i[0] for i in inlet.intervals) == pytest.approx(n * 25.0 * 0.5 * 600 * dt, abs=1.0)
+    assert outlet.ledger["deleted"] > 100 and inlet.ledger["deleted"] == 0
+    inserted = inlet.ledger["inserted"]
+    assert inserted == pytest.approx(n * 25.0 * 0.5 * 600 * dt, abs=1.0)
+    ins = p.x[: p.n][p.id[: p.n] >= n0]
     assert p.n_local / box.prod() == pytest.approx(n, rel=0.05)
+    assert len(ins) > 100
+    dense = OpenBoundary(0.0, "bottom", box, n, kT=1.0, depth=1.0, min_distance=0.3, seed=4)
+    before = p.n
+    got = dense.insert(p, 1.0, [0.0, 0.0, 0.0], 0.2)                # 15 particles in one go
+    assert got == 15 and p.n == before + 15
+    new, old = p.x[before: p.n], p.x[: before]
+    d = new[:, None, :] - np.concatenate([old, new])[None, :, :]
+    d[..., [0, 2]] -= box[[0, 2]] * np.rint(d[..., [0, 2]] / box[[0, 2]])
+    r = np.sqrt((d ** 2).sum(-1))
+    r[np.arange(15), before + np.arange(15)] = np.inf
+    assert r.min() >= 0.3
 
 
 def test_tangential_force_damps():

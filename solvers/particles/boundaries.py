@@ -18,7 +18,7 @@ adaptive tangential force (usable by DPD and MD; all normal to y).
   inserted by accumulated flux (N += n A v_n dt, one insertion per whole particle) at random
   points of a thin slab inside the plane kept at least `min_distance` from every particle, with
   velocities from the Maxwellian about the imposed mean. Its `ledger` counts inserted and
-  deleted particles per interval, so inserted - deleted = change in N is checked, not estimated.
+  deleted particles, so inserted - deleted = change in N over any interval is checked, not estimated.
 - **Adaptive tangential force** (`TangentialForce`): F_t = -(C (u - u_BC) + I) w(h), written with
   the minus sign so that it damps (the slide's F_t = C (v_t - v_BC) w(h) with C > 0 amplifies the
   error), its integral part I adapted each interval of length T: I += (C^2 T / 4)(u - u_BC), the
@@ -140,6 +140,33 @@ def far_enough(cand, x, n, box, periodic, d2min):
     return ok
 
 
+@njit(cache=True)
+def apart(cand, placed, box, periodic, d2min, want):
+    """Indices of up to `want` candidates, greedily, each at least sqrt(d2min) from the placed
+    points and from the candidates taken before it."""
+    taken = np.empty(min(want, cand.shape[0]), np.int64)
+    k = 0
+    for c in range(cand.shape[0]):
+        if k == taken.shape[0]:
+            break
+        ok = True
+        for j in range(placed.shape[0] + k):
+            q = placed[j] if j < placed.shape[0] else cand[taken[j - placed.shape[0]]]
+            r2 = 0.0
+            for d in range(3):
+                dx = cand[c, d] - q[d]
+                if periodic[d]:
+                    dx -= box[d] * np.rint(dx / box[d])
+                r2 += dx * dx
+            if r2 < d2min:
+                ok = False
+                break
+        if ok:
+            taken[k] = c
+            k += 1
+    return taken[:k]
+
+
 class OpenBoundary:
     """Deletion beyond the plane y_b and flux-driven insertion inside it, with an exact ledger.
 
@@ -159,9 +186,7 @@ class OpenBoundary:
         self.rng = np.random.default_rng([seed, 0x0BE7])
         self.pending = 0.0             # accumulated inflow, in particles
         self.next_id = None
-        self.ledger = {"inserted": 0, "deleted": 0}
-        self.intervals = []            # (inserted, deleted, n_before, n_after) per closed interval
-        self._n_start = None
+        self.ledger = {"inserted": 0, "deleted": 0}      # counted since the start
 
     def delete(self, p, fluid_types) -> int:
         """Delete own particles that are beyond the plane; returns how many."""
@@ -186,14 +211,9 @@ class OpenBoundary:
             if self.side == "top":
                 cand[:, 1] = np.minimum(cand[:, 1], np.nextafter(self.y_b, -np.inf))
             ok = far_enough(cand, p.x, p.n, self.box, self.periodic, self.min_distance ** 2)
-            pts = cand[ok]
-            keep = []                      # the accepted candidates must not overlap each other either
-            for c in pts:
-                if all(np.sum((c - q) ** 2) >= self.min_distance ** 2 for q in keep):
-                    keep.append(c)
-                if len(got) + len(keep) == want:
-                    break
-            got.extend(keep)
+            placed = np.array(got).reshape(-1, 3)
+            keep = apart(cand[ok], placed, self.box, self.periodic, self.min_distance ** 2, want - len(got))
+            got.extend(cand[ok][keep])
             if len(got) >= want:
                 break
         k = len(got)
@@ -206,19 +226,6 @@ class OpenBoundary:
         self.pending -= k
         self.ledger["inserted"] += k
         return k
-
-    def close_interval(self, n_now: int) -> int:
-        """End a ledger interval at particle count n_now; returns inserted - deleted - (change in N)."""
-        if self._n_start is None:
-            self._n_start = (n_now, 0, 0)
-        n0, i0, d0 = self._n_start
-        ins, dele = self.ledger["inserted"] - i0, self.ledger["deleted"] - d0
-        self.intervals.append((ins, dele, n0, n_now))
-        self._n_start = (n_now, self.ledger["inserted"], self.ledger["deleted"])
-        return ins - dele - (n_now - n0)
-
-    def start(self, n_now: int) -> None:
-        self._n_start = (n_now, self.ledger["inserted"], self.ledger["deleted"])
 
 
 # ------------------------------------------------------------------------- tangential force
