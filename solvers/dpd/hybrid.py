@@ -159,6 +159,20 @@ class Exchange:
         return now, rate if self.P.coupling.target_time == "linear" else np.zeros(3)
 
 
+def _time_constraint(constraint) -> list:
+    """Wrap the constraint's per-step hooks to sum their time (the constraint's share of the cost)."""
+    total = [0.0]
+    for name in ("forces", "after_step"):
+        fn = getattr(constraint, name)
+
+        def timed(sim, fn=fn):
+            t = time.perf_counter()
+            fn(sim)
+            total[0] += time.perf_counter() - t
+        setattr(constraint, name, timed)
+    return total
+
+
 def run_hybrid(ctx) -> dict:
     P, run = ctx.params, ctx.run
     c = P.coupling
@@ -174,6 +188,7 @@ def run_hybrid(ctx) -> dict:
     layer = (P.box[1] - c.layer, P.box[1])
     sim.constraint = make_constraint(c.constraint, layer, area, P.mass, P.kT, P.dt, seed=run.seed, eps=c.eps,
                                      sublayers=c.sublayers)
+    constraint_s = _time_constraint(sim.constraint)
     ex = Exchange(ctx, sim, P)
     n_eq = int(round(c.t_equil / P.dt))
     m = measure.Measurements(sim, n_eq + 1, n_eq)            # its adaptive-force schedule, at rest
@@ -187,6 +202,7 @@ def run_hybrid(ctx) -> dict:
     n_before = int(sim.dec.allreduce(np.array([float(sim.system.p.n_local)]))[0])
     setup_s = time.perf_counter() - t0
     ctx.started()
+    constraint_s[0] = 0.0
     ex.sample()
     mean, sem, count = ex.means()
     ex.push(0.0, mean, sem, count)
@@ -227,6 +243,7 @@ def run_hybrid(ctx) -> dict:
                "mass_mismatch": float(0 - (n_after - n_before)), "inserted": 0.0, "deleted": 0.0,
                "n_particles": float(n_after), "setup_s": setup_s, "loop_s": loop_s,
                "coupling_s": coupling_s, "coupling_share": coupling_s / loop_s if loop_s > 0 else float("nan"),
+               "constraint_s": constraint_s[0],
                "particle_steps_per_s": steps * n_after / loop_s if loop_s > 0 else float("nan"),
                "wall_force_iterations": float(sim.walls.iterations), **extra}
     log.info("dpd hybrid metrics: %s", metrics)
