@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from couplet.interface.case import load_case
+from couplet.run.case import load_case
 from couplet.interface.errors import ConfigError
 from couplet.solvers.dpd.config import CouplingParams, Params
 from couplet.solvers.dpd.hybrid import check_schedule, measured_rdf
