@@ -34,6 +34,7 @@ from couplet.solvers.particles.constraints import make_constraint
 
 from . import measure
 from .simulation import DPDSimulation
+from .solver import Health
 
 BLOCKS = 10            # blocks of an interval for the standard error of a cell mean
 
@@ -197,6 +198,7 @@ def run_hybrid(ctx) -> dict:
         sim.step()
         m.after_step()
     sim.params = P
+    health = Health(sim, m, n_eq, ctx.warn)        # finite data and short steps (else StabilityError)
     sim.walls.counts[:] = 0.0
     sim.walls.samples = 0
     n_before = int(sim.dec.allreduce(np.array([float(sim.system.p.n_local)]))[0])
@@ -216,6 +218,8 @@ def run_hybrid(ctx) -> dict:
             sim.step()
             sim.walls.sample(sim.system.p, sim.n_fluid)
             ex.sample()
+            if sim.step_count % P.sample_every == 0:
+                health.check(sim.step_count)
         mean, sem, count = ex.means()
         tc = time.perf_counter()
         ex.push((k + 1) * run.dt_comm, mean, sem, count)
