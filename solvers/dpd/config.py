@@ -13,9 +13,6 @@ import numpy as np
 from couplet.solvers.common.params import require
 
 
-CONSTRAINT_NAMES = ("none", "relaxation", "maxwell_buffer", "flux", "least_constraint")
-
-
 @dataclass
 class CouplingParams:
     """The hybrid mode (constraint != "none"): the box's top y = box[1] is a truncation line inside
@@ -32,12 +29,12 @@ class CouplingParams:
     target_time: Literal["linear", "hold"] = "linear"   # the continuum data within an interval
 
     def __post_init__(self):
-        require(0.0 < self.eps <= 1.0, "coupling.eps",
+        require(0.0 < self.eps <= 1.0, "eps",
                 f"must be in (0, 1] (eps > 1 overshoots the target every step), got {self.eps}")
-        require(self.layer > 0, "coupling.layer", f"must be > 0, got {self.layer}")
-        require(self.sublayers >= 1, "coupling.sublayers", f"must be >= 1, got {self.sublayers}")
-        require(self.bin > 0, "coupling.bin", f"must be > 0, got {self.bin}")
-        require(self.t_equil >= 0, "coupling.t_equil", f"must be >= 0, got {self.t_equil}")
+        require(self.layer > 0, "layer", f"must be > 0, got {self.layer}")
+        require(self.sublayers >= 1, "sublayers", f"must be >= 1, got {self.sublayers}")
+        require(self.bin > 0, "bin", f"must be > 0, got {self.bin}")
+        require(self.t_equil >= 0, "t_equil", f"must be >= 0, got {self.t_equil}")
 
 
 @dataclass
