@@ -128,11 +128,19 @@ def test_lees_edwards_shear_gives_a_viscosity():
     ("box", [1.5, 10.0, 10.0], "box: every side must be at least 2 rc"),
     ("lambda", 1.5, "lambda: must be in"),
     ("integrator", '"leapfrog"', "integrator"),
+    ("modes_every", -1, "modes_every: must be >= 0"),
+    ("modes_k", "[[0, 0, 0]]", "modes_k: must be non-zero integer triples"),
+    ("modes_k", "[[0.5, 0, 0]]", r"modes_k\[0\]\[0\]: expected int"),
 ])
 def test_bad_config_is_a_clear_error(key, value, match):
     with pytest.raises(ConfigError, match=match) as err:
         load_case("dpd-equilibrium", [f"domains.dpd.params.{key}={value}"])
     assert "case.toml" in str(err.value) and f"domains.dpd.params.{key}" in str(err.value)
+
+
+def test_fourier_modes_need_a_periodic_box():
+    with pytest.raises(ConfigError, match="modes_every: Fourier modes need a periodic box"):
+        load_case("dpd-couette-walls", ["domains.dpd.params.modes_every=5"])
 
 
 def test_box_too_small_for_the_rank_grid_is_a_clear_error():

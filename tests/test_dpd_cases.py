@@ -56,3 +56,23 @@ def test_walls_without_adaptive_force_leave_a_density_peak(tmp_path):
                   "domains.dpd.params.box=[6.0, 8.0, 6.0]", 'domains.dpd.params.wall_force="none"',
                   "domains.dpd.params.profile_bins=12", "domains.dpd.params.plots=false")
     assert m["wall_slab_flatness"] > 0.1
+
+
+def test_correlations_case_small(tmp_path):
+    """480 particles (10 x 4 x 4), t = 10..250: nu, c_T, the equal-time variance from the Fourier modes.
+
+    The full case (t = 8000) finds nu 9 % below the reverse-Poiseuille 0.292, c_T 1.3 % above the directly
+    measured sqrt(dp/drho) = 4.013 and the variance 1.8 % high (dt = 0.04). At this size the statistical
+    errors are about 19 % (nu at k1), 9 % (nu at k2), 0.8 % (c_T), 6 % (variance): the tolerances are
+    those offsets plus 3 errors."""
+    m = run_small("dpd-correlations", tmp_path, "run.t_end=250", "run.t_equil=10", "domains.dpd.params.blocks=10",
+                  "domains.dpd.params.box=[10.0, 4.0, 4.0]", "domains.dpd.params.modes_k=[[1, 0, 0], [2, 0, 0]]")
+    assert m["nu_fit"] == pytest.approx(0.292 * 0.91, rel=0.6) and m["nu_k2"] == pytest.approx(0.292 * 0.91, rel=0.3)
+    assert m["nu_fit_err"] < 0.1 and m["nu_k2_err"] < 0.05
+    assert m["c_T_fit"] == pytest.approx(4.013 * 1.013, rel=0.025) and m["c_T_k2"] == pytest.approx(4.013, rel=0.03)
+    assert abs(m["variance_error"] - 0.018) < 0.18 and m["variance_error_err"] < 0.1
+    assert m["modes_share"] < 0.2
+    with h5py.File(tmp_path / "modes.h5") as f:
+        assert f["series"].shape == (1200, 2, 4) and f["k1/T_acf"][0] == pytest.approx(1.0)
+        assert f["k1"].attrs["nu"] == m["nu_fit"]
+    assert (tmp_path / "modes.png").stat().st_size > 10000

@@ -50,6 +50,11 @@ class Params:
     rdf_samples: int = 4                # configurations averaged into the radial distribution function
     rdf_rmax: float = 3.0
     rdf_bins: int = 120
+    modes_every: int = 0                # steps between Fourier-mode samples for the fluctuation ACFs (0: off)
+    modes_k: list[list[int]] = ((1, 0, 0), (2, 0, 0))   # wave numbers n: k = 2 pi (n_x/L_x, n_y/L_y, n_z/L_z)
+    modes_max_lag: float = 30.0         # longest lag of the ACFs (time units)
+    modes_nu_ref: float | None = None   # reference nu and c_T drawn (dashed) in modes.png
+    modes_c_ref: float | None = None
     snapshot_every: float | None = None  # time between particle snapshots (the final one is always written)
     checkpoint_every: float | None = None  # time between checkpoints (RUN_DIR/DOMAIN/checkpoint.h5)
     restart: str | None = None          # continue from this checkpoint file
@@ -95,6 +100,14 @@ class Params:
         require(self.profile_bins >= 1, "profile_bins", f"must be >= 1, got {self.profile_bins}")
         require(self.rdf_samples >= 0, "rdf_samples", f"must be >= 0, got {self.rdf_samples}")
         require(self.rdf_rmax > 0 and self.rdf_bins >= 1, "rdf_rmax", "rdf_rmax > 0 and rdf_bins >= 1 required")
+        require(self.modes_every >= 0, "modes_every", f"must be >= 0 (0: off), got {self.modes_every}")
+        require(all(len(n) == 3 and any(n) and all(float(c).is_integer() for c in n) for n in self.modes_k),
+                "modes_k", f"must be non-zero integer triples (n_x, n_y, n_z), got {list(self.modes_k)}")
+        require(self.modes_max_lag > 0, "modes_max_lag", f"must be > 0, got {self.modes_max_lag}")
+        require(not self.modes_every or not self.walls, "modes_every",
+                "Fourier modes need a periodic box (walls are on); set modes_every = 0")
+        require(not self.modes_every or self.shear_rate is None, "modes_every",
+                "Fourier modes under Lees-Edwards shear are not supported yet; set modes_every = 0")
         require(self.snapshot_every is None or self.snapshot_every > 0, "snapshot_every",
                 f"must be > 0, got {self.snapshot_every}")
         require(self.checkpoint_every is None or self.checkpoint_every > 0, "checkpoint_every",

@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from couplet.solvers.particles import pairs
+from couplet.solvers.particles import fluctuation_report
 from couplet.solvers.particles.analysis import RDF, Profiles, block_average
+from couplet.solvers.particles.fluctuations import ModeSampler, box_wavevectors
 from couplet.solvers.common.output import write_fields
 
 
@@ -35,6 +37,9 @@ class Measurements:
         self.adapt_window = 150.0          # steps of the first adaptive-wall-force iterations
         self.next_adapt = 150
         self.wall_history = []
+        self.modes = None       # Fourier modes for the fluctuation ACFs (couplet.solvers.particles.fluctuations)
+        if P.modes_every:
+            self.modes = ModeSampler(box_wavevectors(box, P.modes_k), sim.dec.allreduce)
 
     # ------------------------------------------------------------------ sampling
     def after_step(self) -> None:
@@ -54,6 +59,9 @@ class Measurements:
                 sim.walls.samples = 0
         if s > self.n_equil and sim.measures(s):
             self.sample()
+        if self.modes is not None and s > self.n_equil and s % P.modes_every == 0:
+            rows = self.sim.system.p.local_view()
+            self.modes.sample(sim.system.p.x[rows], sim.system.p.v[rows], P.mass)
         if s in self.rdf_steps:
             got = sim.system.gather("x", "type")
             if got is not None:
@@ -111,6 +119,8 @@ class Measurements:
             arrays["rdf_counts"] = self.rdf.counts
             arrays["rdf_norm"] = np.array([self.rdf.norm])
         scalars = {"sample_index": self.sample_index, "profile_samples": self.profiles.samples}
+        if self.modes is not None:        # every rank holds the summed modes
+            arrays["modes"] = self.modes.series.raw()
         walls = self.sim.walls
         if walls is not None:      # the adaptive force's iteration state, for a bit-identical restart
             arrays["wall_counts"] = self.sim.dec.allreduce(walls.counts)
@@ -133,6 +143,8 @@ class Measurements:
         if self.rdf is not None and "rdf_counts" in arrays and rank0:
             self.rdf.counts[:] = arrays["rdf_counts"]
             self.rdf.norm = float(arrays["rdf_norm"][0])
+        if self.modes is not None and "modes" in arrays:
+            self.modes.series.extend(arrays["modes"])
         walls = self.sim.walls
         if walls is not None and "wall_counts" in arrays:
             walls.counts[:] = arrays["wall_counts"] if rank0 else 0.0
@@ -187,6 +199,8 @@ class Measurements:
                                             abs(np.polyval(c, sim.walls.y_hi) - u1)) / abs(u1 - u0))
                 inner = (y > sim.walls.y_lo + P.rc) & (y < sim.walls.y_hi - P.rc)   # the wall forces are not in sxy
                 metrics["viscosity"] = float(np.mean(prof["sxy"][inner]) / c[0])
+        if self.modes is not None and len(self.modes.series):
+            metrics.update(self._modes(out, plots))
         groups = {"profiles": ("y", y, prof)}
         if self.rdf is not None and self.rdf.norm:
             groups["rdf"] = ("r", self.rdf.r, {"g": self.rdf.g})
@@ -195,6 +209,17 @@ class Measurements:
         if plots:
             _plots(out, self, y, prof)
         return metrics
+
+    def _modes(self, out: Path, plots: bool) -> dict:
+        """Fluctuation ACFs and fits (modes.h5, modes.png); nu_fit, c_T_fit are those of the first k."""
+        P = self.P
+        rep = fluctuation_report.analyse(self.modes.series, P.modes_every * P.dt, P.modes_max_lag, P.blocks, P.kT)
+        fluctuation_report.write_h5(out / "modes.h5", rep, self.modes.series)
+        if plots:
+            fluctuation_report.plot(out / "modes.png", rep, P.modes_nu_ref, P.modes_c_ref)
+        m = rep["metrics"]
+        return {**m, "nu_fit": m["nu_k1"], "nu_fit_err": m["nu_k1_err"], "c_T_fit": m["c_T_k1"],
+                "c_T_fit_err": m["c_T_k1_err"], "Gamma_T_fit": m["Gamma_T_k1"], "modes_s": self.modes.seconds}
 
     def _write_series(self, out: Path) -> None:
         keys = ("step", "kT", "pressure", "momentum", "energy", "pxy")

@@ -83,6 +83,8 @@ def run_dpd(params, run, out, comm=None, log=None, ctx=None) -> dict:
     metrics.update(steps_per_s=steps_run / loop_s if loop_s > 0 else float("nan"),
                    particle_steps_per_s=steps_run * sim.n_total / loop_s if loop_s > 0 else float("nan"),
                    setup_s=setup_s, n_particles=float(sim.n_total))
+    if "modes_s" in metrics and loop_s > 0:
+        metrics["modes_share"] = metrics["modes_s"] / loop_s        # share of the run the mode sampling took
     if rank0:
         log.info("dpd metrics: %s", {k: round(v, 6) if isinstance(v, float) else v for k, v in metrics.items()})
     return metrics if rank0 else {}

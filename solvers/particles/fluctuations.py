@@ -20,6 +20,7 @@ too small). Theory forms: `couplet.solvers.particles.hydrodynamics`.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,59 +54,102 @@ def mode_basis(k) -> np.ndarray:
     return out
 
 
-@njit(cache=True, fastmath=True)
-def mode_sums(x, v, m, k):
-    """Unnormalised sums over the given particles, per wave vector (rows of k):
-    [Re, Im] of sum_j exp(-i k.x_j) and of sum_j m_j v_ja exp(-i k.x_j) for a = x, y, z: (K, 8).
+def mode_sums(x, v, m, k) -> np.ndarray:
+    """Unnormalised sums over the given particles, per wave vector (rows of k): [Re, Im] of
+    sum_j exp(-i k.x_j) and of sum_j m_j v_ja exp(-i k.x_j) for a = x, y, z: (K, 8)."""
+    m = np.ascontiguousarray(np.broadcast_to(np.asarray(m, float), (len(x),)))
+    return sample_row(np.ascontiguousarray(x, float), np.ascontiguousarray(v, float), m,
+                      np.ascontiguousarray(k, float))[:-3].reshape(len(k), 8)
 
-    Real, so that ranks can add them (allreduce) before `ModeSeries.add`."""
+
+@njit(cache=True, fastmath=True)
+def sample_row(x, v, m, k):
+    """One sample as a real row (ranks add them): the (K, 8) `mode_sums` flattened, then N,
+    sum_j m_j and sum_j m_j^2 |v_j|^2 / 3."""
     nk = k.shape[0]
-    out = np.zeros((nk, 8))
+    out = np.zeros(nk * 8 + 3)
     for i in range(x.shape[0]):
         mv0, mv1, mv2 = m[i] * v[i, 0], m[i] * v[i, 1], m[i] * v[i, 2]
         for q in range(nk):
             ph = k[q, 0] * x[i, 0] + k[q, 1] * x[i, 1] + k[q, 2] * x[i, 2]
             c, s = np.cos(ph), -np.sin(ph)
-            out[q, 0] += c
-            out[q, 1] += s
-            out[q, 2] += mv0 * c
-            out[q, 3] += mv0 * s
-            out[q, 4] += mv1 * c
-            out[q, 5] += mv1 * s
-            out[q, 6] += mv2 * c
-            out[q, 7] += mv2 * s
+            o = 8 * q
+            out[o] += c
+            out[o + 1] += s
+            out[o + 2] += mv0 * c
+            out[o + 3] += mv0 * s
+            out[o + 4] += mv1 * c
+            out[o + 5] += mv1 * s
+            out[o + 6] += mv2 * c
+            out[o + 7] += mv2 * s
+        out[nk * 8 + 1] += m[i]
+        out[nk * 8 + 2] += (mv0 * mv0 + mv1 * mv1 + mv2 * mv2) / 3.0
+    out[nk * 8] = x.shape[0]
     return out
 
 
 class ModeSeries:
-    """Time series of the modes rho, g_L, g_T1, g_T2 of a fixed set of wave vectors."""
+    """Time series of the modes rho, g_L, g_T1, g_T2 (`COMPONENTS`) of a fixed set of wave vectors.
+
+    Kept as the raw sums (cheap to append on the fly, exact to store in a checkpoint); `array()`
+    normalises and projects them all at once."""
 
     def __init__(self, k):
         self.k = np.atleast_2d(np.asarray(k, float))
         self.basis = mode_basis(self.k)
-        self.samples: list[np.ndarray] = []
-        self.mass_sums: list[float] = []      # sum_j m_j per sample (for the equal-time check)
-        self.counts: list[float] = []
+        self.rows: list[np.ndarray] = []       # per sample: the (K, 8) sums, N, sum_j m_j, sum_j m_j^2 v_j^2 / 3
 
-    def add(self, sums, n: float, mass_sum: float | None = None) -> None:
-        """One sample from `mode_sums` (summed over ranks) of n particles of total mass mass_sum."""
-        s = np.asarray(sums, float)
-        z = (s[:, 0::2] + 1j * s[:, 1::2]) / n                 # (K, 4): rho, g_x, g_y, g_z
-        g = np.einsum("kab,kb->ka", self.basis, z[:, 1:])
-        self.samples.append(np.concatenate([z[:, :1], g], axis=1))
-        self.counts.append(float(n))
-        self.mass_sums.append(float(n if mass_sum is None else mass_sum))
+    def add(self, sums, n: float, mass_sum: float | None = None, self_sum: float = float("nan")) -> None:
+        """One sample from `mode_sums` (summed over ranks) of n particles; mass_sum = sum_j m_j (default n)
+        and self_sum = sum_j m_j^2 |v_j|^2 / 3 (what N^2 <|g_a|^2> is without cross-particle correlations)."""
+        self.rows.append(np.concatenate([np.ravel(sums), [n, n if mass_sum is None else mass_sum, self_sum]]))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def raw(self) -> np.ndarray:
+        return np.asarray(self.rows, float).reshape(len(self.rows), 8 * len(self.k) + 3)
+
+    def extend(self, raw) -> None:
+        """Append stored samples (`raw()` of another series of the same wave vectors, e.g. a checkpoint's)."""
+        self.rows.extend(np.asarray(raw, float))
+
+    @property
+    def scalars(self) -> np.ndarray:
+        """(S, 3): N, sum_j m_j, sum_j m_j^2 |v_j|^2 / 3 per sample."""
+        return self.raw()[:, -3:]
 
     def array(self) -> np.ndarray:
         """(S, K, 4) complex: rho, g_L, g_T1, g_T2 per sample and wave vector."""
-        return np.asarray(self.samples, complex).reshape(len(self.samples), len(self.k), 4)
+        r = self.raw()
+        s = r[:, :-3].reshape(len(r), len(self.k), 8)
+        z = (s[:, :, 0::2] + 1j * s[:, :, 1::2]) / r[:, -3, None, None]       # rho, g_x, g_y, g_z
+        g = np.einsum("kab,skb->ska", self.basis, z[:, :, 1:])
+        return np.concatenate([z[:, :, :1], g], axis=2)
 
-    def component(self, name: str, q: int) -> np.ndarray:
-        """One series (S,), or (S, 2) for "T" (both transverse parts, to be averaged)."""
-        a = self.array()[:, q]
-        if name == "T":
-            return a[:, 2:4]
-        return a[:, COMPONENTS.index(name)]
+
+class ModeSampler:
+    """On-the-fly sampling for a solver: the modes of each rank's own particles, added over the ranks.
+
+    allreduce: the sum of a float array over the ranks (None: one process). Times itself (`seconds`,
+    from the second sample on: the first loads the compiled kernel)."""
+
+    def __init__(self, k, allreduce=None):
+        self.series = ModeSeries(k)
+        self.allreduce = allreduce
+        self.seconds = 0.0
+        self._timed = False
+
+    def sample(self, x, v, m) -> None:
+        """x, v: (n, 3) of this rank's own particles; m: their masses (an array or one value)."""
+        t0 = time.perf_counter()
+        if np.ndim(m) == 0:
+            m = np.full(len(x), float(m))
+        local = sample_row(x, v, m, self.series.k)
+        self.series.rows.append(local if self.allreduce is None else self.allreduce(local))
+        if self._timed:
+            self.seconds += time.perf_counter() - t0
+        self._timed = True
 
 
 # ---------------------------------------------------------------------- correlations

@@ -18,7 +18,7 @@ def checked(tmp_path, name, *overrides):
     return summary["metrics"]
 
 
-@pytest.mark.parametrize("name", ["dpd-equilibrium", "dpd-poiseuille-periodic", "dpd-couette-walls"])
+@pytest.mark.parametrize("name", ["dpd-equilibrium", "dpd-poiseuille-periodic", "dpd-couette-walls", "dpd-correlations"])
 def test_case_meets_its_metrics(tmp_path, name):
     checked(tmp_path, name)
 
