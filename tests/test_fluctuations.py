@@ -182,3 +182,51 @@ def test_theory_forms():
     slow, fast = (hd.sheared_transverse([kk, s, 0], 0.1, 5.0, 0.28) for s in (kk, -kk))
     rest = hd.sheared_transverse([kk, kk, 0], 0.0, 5.0, 0.28)
     assert slow > rest > fast
+
+
+def test_lees_edwards_estimator_on_a_synthetic_sheared_plane_wave():
+    """Particles carried by u = gdot (y - y_c) x (gdot = 0.5, box 10 x 10 x 5) with a z velocity made of
+    sheared plane waves: every Lagrangian mode m decays along its advected k_m(t) at the rate nu |k_m(t)|^2
+    (nu = 0.3) and is refreshed by noise. The estimator (origins every L_x/(gdot L_y) = 2, fluctuations
+    about the profile, phases from y - y_c) recovers C_T2 = exp(-nu alpha) within 4 block errors for
+    k0 = (1, 0, 0) and (1, +-1, 0) (2 pi/10 units), (k, +k) slower than (k, -k)."""
+    from couplet.solvers.particles.shear_fluctuations import ShearModeSampler
+
+    rng = np.random.default_rng(7)
+    box, rate, nu, h, n = np.array([10.0, 10.0, 5.0]), 0.5, 0.3, 0.2, 400
+    numbers = [(1, 0, 0), (1, 1, 0), (1, -1, 0)]
+    sampler = ShearModeSampler(numbers, box, rate, interval=h, max_lag=8.0)
+    x0 = rng.random((n, 3)) * box
+    r0 = x0 - [0, box[1] / 2, 0]                                   # Lagrangian labels, y from y_c
+    amps = {}                                    # (n_x, label m) -> [amplitude, time its last origin closes]
+    kx = 2 * np.pi / box[0]
+    for s in range(3000):
+        t = s * h
+        if s % sampler.every == 0:                                 # the labels this origin opens
+            j = s // sampler.every
+            for nx, ny, _ in numbers:
+                a = amps.get((nx, ny + j * nx), [(rng.normal() + 1j * rng.normal()) / np.sqrt(2), 0.0])
+                amps[(nx, ny + j * nx)] = [a[0], t + 8.0 + h]
+        x = x0.copy()
+        x[:, 0] = np.mod(x0[:, 0] + rate * r0[:, 1] * t, box[0])
+        keys = list(amps)
+        k_lagr = np.array([[kx * nx, 2 * np.pi * m / box[1]] for nx, m in keys])
+        field = np.exp(1j * (r0[:, :2] @ k_lagr.T)) @ np.array([amps[key][0] for key in keys])
+        v = np.column_stack([rate * r0[:, 1], np.zeros(n), 2 * field.real])
+        sampler.sample(t, x, v, 1.0)
+        for key in keys:                                           # exact OU step along k_m(t)
+            nx, m = key
+            k_t = [kx * nx, 2 * np.pi * m / box[1] - rate * t * kx * nx, 0.0]
+            decay = np.exp(-nu * hd.sheared_alpha(k_t, rate, h))
+            amps[key][0] = decay * amps[key][0] + np.sqrt((1 - decay ** 2) / 2) * (rng.normal() + 1j * rng.normal())
+            if t > amps[key][1]:                                   # no origin measures it any more
+                del amps[key]
+    tau = np.arange(sampler.lags + 1) * h
+    decays = []
+    for (nx, ny, nz), acf in zip(numbers, sampler.correlations(blocks=10)):
+        c, err, _ = acf["T2"].normalised()
+        theory = hd.sheared_transverse(2 * np.pi * np.array([nx, ny, nz]) / box, rate, tau, nu)
+        inside = theory > 0.1
+        assert np.all(np.abs(c - theory)[inside] < 4 * err[inside] + 1e-9) and err[inside].max() < 0.08
+        decays.append(c[5])
+    assert decays[1] > decays[2] + 0.05                            # t = 1: (k, +k) 0.83, (k, -k) 0.74

@@ -44,14 +44,11 @@ def box_wavevectors(box, numbers) -> np.ndarray:
 def mode_basis(k) -> np.ndarray:
     """Orthonormal (e_L, e_T1, e_T2) rows for each wave vector: shape (K, 3, 3)."""
     k = np.atleast_2d(np.asarray(k, float))
-    out = np.empty((len(k), 3, 3))
-    for i, kv in enumerate(k):
-        e_l = kv / np.linalg.norm(kv)
-        ref = np.array([0.0, 0.0, 1.0]) if abs(e_l[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        e_t2 = ref - ref.dot(e_l) * e_l
-        e_t2 /= np.linalg.norm(e_t2)
-        out[i] = e_l, np.cross(e_t2, e_l), e_t2
-    return out
+    e_l = k / np.linalg.norm(k, axis=1, keepdims=True)
+    ref = np.where(np.abs(e_l[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    e_t2 = ref - np.sum(ref * e_l, axis=1, keepdims=True) * e_l
+    e_t2 /= np.linalg.norm(e_t2, axis=1, keepdims=True)
+    return np.stack([e_l, np.cross(e_t2, e_l), e_t2], axis=1)
 
 
 def mode_sums(x, v, m, k) -> np.ndarray:
