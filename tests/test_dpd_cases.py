@@ -76,3 +76,15 @@ def test_correlations_case_small(tmp_path):
         assert f["series"].shape == (1200, 2, 4) and f["k1/T_acf"][0] == pytest.approx(1.0)
         assert f["k1"].attrs["nu"] == m["nu_fit"]
     assert (tmp_path / "modes.png").stat().st_size > 10000
+
+
+def test_shear_correlations_case_small(tmp_path):
+    """10 x 10 x 3 (900 particles), gdot = 0.5 (origins every 2), t = 10..110: the Lees-Edwards ACFs are
+    written and follow exp(-nu alpha) to this size's noise (about 0.1 a lag from 50 origins)."""
+    m = run_small("dpd-shear-correlations", tmp_path, "run.t_end=110", "run.t_equil=10",
+                  "domains.dpd.params.box=[10.0, 10.0, 3.0]", "domains.dpd.params.shear_rate=0.5",
+                  "domains.dpd.params.modes_max_lag=8.0", "domains.dpd.params.blocks=5")
+    assert m["shear_origins"] == 46 and m["T2_deviation"] < 0.3
+    with h5py.File(tmp_path / "modes.h5") as f:
+        assert f["k1/T2_acf"][0] == pytest.approx(1.0) and f.attrs["shear_rate"] == 0.5
+    assert (tmp_path / "modes.png").stat().st_size > 10000

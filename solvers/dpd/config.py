@@ -106,8 +106,16 @@ class Params:
         require(self.modes_max_lag > 0, "modes_max_lag", f"must be > 0, got {self.modes_max_lag}")
         require(not self.modes_every or not self.walls, "modes_every",
                 "Fourier modes need a periodic box (walls are on); set modes_every = 0")
-        require(not self.modes_every or self.shear_rate is None, "modes_every",
-                "Fourier modes under Lees-Edwards shear are not supported yet; set modes_every = 0")
+        if self.modes_every and self.shear_rate:
+            period = self.box[0] / (abs(self.shear_rate) * self.box[1]) / (self.modes_every * self.dt)
+            require(abs(period - round(period)) < 1e-6 * period and round(period) >= 1, "modes_every",
+                    f"under Lees-Edwards the ACF origins come every L_x / (gdot L_y) = "
+                    f"{self.box[0] / (abs(self.shear_rate) * self.box[1]):g}: it must be a whole number of"
+                    f" sampling intervals modes_every * dt = {self.modes_every * self.dt:g}")
+        require(not (self.modes_every and self.shear_rate is not None and self.restart), "restart",
+                "the Lees-Edwards mode ACFs (modes_every) are not kept in checkpoints: set modes_every = 0 to restart")
+        require(not self.modes_every or self.shear_rate is None or self.modes_nu_ref is not None, "modes_nu_ref",
+                "under Lees-Edwards the ACFs are compared with exp(-nu alpha): give the reference nu")
         require(self.snapshot_every is None or self.snapshot_every > 0, "snapshot_every",
                 f"must be > 0, got {self.snapshot_every}")
         require(self.checkpoint_every is None or self.checkpoint_every > 0, "checkpoint_every",

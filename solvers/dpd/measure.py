@@ -13,6 +13,7 @@ from couplet.solvers.particles import pairs
 from couplet.solvers.particles import fluctuation_report
 from couplet.solvers.particles.analysis import RDF, Profiles, block_average
 from couplet.solvers.particles.fluctuations import ModeSampler, box_wavevectors
+from couplet.solvers.particles.shear_fluctuations import ShearModeSampler
 from couplet.solvers.common.output import write_fields
 
 
@@ -38,7 +39,10 @@ class Measurements:
         self.next_adapt = 150
         self.wall_history = []
         self.modes = None       # Fourier modes for the fluctuation ACFs (couplet.solvers.particles.fluctuations)
-        if P.modes_every:
+        if P.modes_every and P.shear_rate is not None:
+            self.modes = ShearModeSampler(P.modes_k, box, P.shear_rate, P.modes_every * P.dt, P.modes_max_lag,
+                                          sim.dec.allreduce)
+        elif P.modes_every:
             self.modes = ModeSampler(box_wavevectors(box, P.modes_k), sim.dec.allreduce)
 
     # ------------------------------------------------------------------ sampling
@@ -61,7 +65,11 @@ class Measurements:
             self.sample()
         if self.modes is not None and s > self.n_equil and s % P.modes_every == 0:
             rows = self.sim.system.p.local_view()
-            self.modes.sample(sim.system.p.x[rows], sim.system.p.v[rows], P.mass)
+            x, v = sim.system.p.x[rows], sim.system.p.v[rows]
+            if P.shear_rate is None:
+                self.modes.sample(x, v, P.mass)
+            else:
+                self.modes.sample(sim.t, x, v, P.mass)
         if s in self.rdf_steps:
             got = sim.system.gather("x", "type")
             if got is not None:
@@ -119,7 +127,7 @@ class Measurements:
             arrays["rdf_counts"] = self.rdf.counts
             arrays["rdf_norm"] = np.array([self.rdf.norm])
         scalars = {"sample_index": self.sample_index, "profile_samples": self.profiles.samples}
-        if self.modes is not None:        # every rank holds the summed modes
+        if isinstance(self.modes, ModeSampler):        # every rank holds the summed modes
             arrays["modes"] = self.modes.series.raw()
         walls = self.sim.walls
         if walls is not None:      # the adaptive force's iteration state, for a bit-identical restart
@@ -143,7 +151,7 @@ class Measurements:
         if self.rdf is not None and "rdf_counts" in arrays and rank0:
             self.rdf.counts[:] = arrays["rdf_counts"]
             self.rdf.norm = float(arrays["rdf_norm"][0])
-        if self.modes is not None and "modes" in arrays:
+        if isinstance(self.modes, ModeSampler) and "modes" in arrays:
             self.modes.series.extend(arrays["modes"])
         walls = self.sim.walls
         if walls is not None and "wall_counts" in arrays:
@@ -199,7 +207,9 @@ class Measurements:
                                             abs(np.polyval(c, sim.walls.y_hi) - u1)) / abs(u1 - u0))
                 inner = (y > sim.walls.y_lo + P.rc) & (y < sim.walls.y_hi - P.rc)   # the wall forces are not in sxy
                 metrics["viscosity"] = float(np.mean(prof["sxy"][inner]) / c[0])
-        if self.modes is not None and len(self.modes.series):
+        if isinstance(self.modes, ShearModeSampler) and self.modes.products:
+            metrics.update(self._shear_modes(out, plots))
+        elif self.modes is not None and len(self.modes.series):
             metrics.update(self._modes(out, plots))
         groups = {"profiles": ("y", y, prof)}
         if self.rdf is not None and self.rdf.norm:
@@ -220,6 +230,14 @@ class Measurements:
         m = rep["metrics"]
         return {**m, "nu_fit": m["nu_k1"], "nu_fit_err": m["nu_k1_err"], "c_T_fit": m["c_T_k1"],
                 "c_T_fit_err": m["c_T_k1_err"], "Gamma_T_fit": m["Gamma_T_k1"], "modes_s": self.modes.seconds}
+
+    def _shear_modes(self, out: Path, plots: bool) -> dict:
+        """Lees-Edwards ACFs against exp(-nu alpha) (modes.h5, modes.png)."""
+        rep = fluctuation_report.analyse_shear(self.modes, self.P.modes_nu_ref, self.P.blocks)
+        fluctuation_report.write_shear_h5(out / "modes.h5", rep)
+        if plots:
+            fluctuation_report.plot_shear(out / "modes.png", rep)
+        return {**rep["metrics"], "modes_s": self.modes.seconds}
 
     def _write_series(self, out: Path) -> None:
         keys = ("step", "kT", "pressure", "momentum", "energy", "pxy")

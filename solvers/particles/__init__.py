@@ -8,5 +8,9 @@
   Newton mode (one-sided ghosts, ghost forces returned to their owners); the engine's only MPI module.
 - `state`, `system`: particle arrays and the per-step refresh (migrate, ghosts, sort).
 - `integrate`: velocity-Verlet kicks and drifts; `walls`: frozen layers, reflection, adaptive wall force.
+- `fluctuations`: Fourier modes of density and momentum (complex, L/T split), time correlations over all
+  origins with block errors, equal-time variances, fits of nu and (c_T, Gamma_T); `shear_fluctuations`: the
+  same under Lees-Edwards (advected admissible k(t)); `hydrodynamics`: the theory ACFs; `fluctuation_report`:
+  analysis of a run's modes to metrics, HDF5 and PNG.
 - `analysis`: block averages, g(r), binned profiles (HDF5/XDMF output and checkpoints: `couplet.solvers.common.output`).
 """

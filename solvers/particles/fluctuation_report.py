@@ -67,6 +67,74 @@ def analyse(series: fl.ModeSeries, dt: float, max_lag: float = 30.0, blocks: int
     return {"metrics": metrics, "modes": modes, "dt": dt, "blocks": blocks}
 
 
+def analyse_shear(sampler, nu: float, blocks: int = 10, c_min: float = 0.1) -> dict:
+    """Lees-Edwards ACFs (T1, T2, L, rho per requested k0) against C_T2 = exp(-nu alpha) and
+    C_T1 = (k0/k(t)) exp(-nu alpha). Metrics per k0 q: T2_deviation_kq (T1_deviation_kq) = max |C - theory|
+    over the lags before the theory falls below c_min, T2_bias_kq the mean of C - theory there and T2_err_kq
+    the mean block error; T2_deviation = the largest deviation over the k0."""
+    t = np.arange(sampler.lags + 1) * sampler.interval
+    metrics, modes = {}, []
+    for q, (n, corrs) in enumerate(zip(sampler.numbers, sampler.correlations(blocks)), start=1):
+        k0 = 2.0 * np.pi * n / sampler.box
+        rec = {"k": k0, "t": t}
+        for name, corr in corrs.items():
+            rec[name + "_acf"], rec[name + "_err"], _ = corr.normalised()
+        for comp in ("T1", "T2"):
+            theory = hd.sheared_transverse(k0, sampler.rate, t, nu, comp)
+            inside = theory >= c_min
+            rec[comp + "_theory"] = theory
+            metrics[f"{comp}_deviation_k{q}"] = float(np.max(np.abs(rec[comp + "_acf"] - theory)[inside]))
+            metrics[f"{comp}_bias_k{q}"] = float(np.mean((rec[comp + "_acf"] - theory)[inside]))
+            metrics[f"{comp}_err_k{q}"] = float(np.mean(rec[comp + "_err"][inside]))
+        modes.append(rec)
+    metrics["T2_deviation"] = max(metrics[f"T2_deviation_k{q}"] for q in range(1, len(modes) + 1))
+    metrics["shear_origins"] = float(len(sampler.products))
+    return {"metrics": metrics, "modes": modes, "dt": sampler.interval, "blocks": blocks, "shear_rate": sampler.rate}
+
+
+def write_shear_h5(path: Path, report: dict) -> None:
+    import h5py
+
+    with h5py.File(path, "w") as f:
+        for key in ("dt", "blocks", "shear_rate"):
+            f.attrs[key] = report[key]
+        for key, val in report["metrics"].items():
+            f.attrs[key] = val
+        for q, rec in enumerate(report["modes"], start=1):
+            g = f.create_group(f"k{q}")
+            g.attrs["k0"] = rec["k"]
+            for key, val in rec.items():
+                if key != "k":
+                    g.create_dataset(key, data=val)
+
+
+def plot_shear(path: Path, report: dict) -> None:
+    """T2, T1 and L ACFs per k0 (band: one block error) against exp(-nu alpha), (k0/k) exp(-nu alpha)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    modes = report["modes"]
+    fig, axes = plt.subplots(len(modes), 3, figsize=(11, 3.0 * len(modes)), squeeze=False)
+    for row, rec in zip(axes, modes):
+        t = rec["t"]
+        for ax, name in zip(row, ("T2", "T1", "L")):
+            c, e = rec[name + "_acf"], rec[name + "_err"]
+            ax.fill_between(t, c - e, c + e, color="C0", alpha=0.3, lw=0)
+            ax.plot(t, c, color="C0", lw=1, label="measured")
+            if name + "_theory" in rec:
+                ax.plot(t, rec[name + "_theory"], "k--", lw=0.8, label="theory")
+            ax.axhline(0, color="0.7", lw=0.5)
+            k0 = np.round(rec["k"] / (2 * np.pi), 3)
+            ax.set(xlabel="t", title=f"gdot = {report['shear_rate']:g}, k0 / 2 pi = {k0.tolist()}: C_{name}")
+            ax.title.set_fontsize(8)
+        row[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def write_h5(path: Path, report: dict, series: fl.ModeSeries | None = None) -> None:
     """Group k<q> per wave vector: t and each ACF with its block error, fits as attributes;
     with `series`, the raw modes (S, K, 4) complex (rho, g_L, g_T1, g_T2) for re-analysis."""

@@ -67,6 +67,8 @@ class ShearModeSampler:
         s = int(round(t / self.interval))
         if s % self.every == 0:
             self.open[s // self.every] = []
+        if not self.open:                                      # before the first origin
+            return
         xc = np.array(x, float)
         xc[:, 1] -= self.y_c
         dv = np.array(v, float)
