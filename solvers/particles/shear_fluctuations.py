@@ -26,8 +26,40 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from numba import njit
 
-from .fluctuations import Correlation, mode_basis, sample_row
+from .fluctuations import Correlation, mode_basis
+
+
+@njit(cache=True, fastmath=True)
+def sheared_sample_row(x, v, m, k_first, dky, n_orig):
+    """`fluctuations.sample_row` for the wave vectors of n_orig consecutive origins: origin o has
+    k_first + o dky (per requested k0), so one sincos for the first and one rotation per particle
+    replace a sincos per origin. Layout: the (n_orig * K, 8) sums (origin-major), N, sum m, sum m^2 v^2/3."""
+    nk = k_first.shape[0]
+    out = np.zeros(n_orig * nk * 8 + 3)
+    for i in range(x.shape[0]):
+        mv0, mv1, mv2 = m[i] * v[i, 0], m[i] * v[i, 1], m[i] * v[i, 2]
+        for q in range(nk):
+            ph = k_first[q, 0] * x[i, 0] + k_first[q, 1] * x[i, 1] + k_first[q, 2] * x[i, 2]
+            c, s = np.cos(ph), -np.sin(ph)
+            dph = dky[q] * x[i, 1]
+            rc, rs = np.cos(dph), -np.sin(dph)
+            for o in range(n_orig):
+                b = 8 * (o * nk + q)
+                out[b] += c
+                out[b + 1] += s
+                out[b + 2] += mv0 * c
+                out[b + 3] += mv0 * s
+                out[b + 4] += mv1 * c
+                out[b + 5] += mv1 * s
+                out[b + 6] += mv2 * c
+                out[b + 7] += mv2 * s
+                c, s = c * rc - s * rs, c * rs + s * rc
+        out[n_orig * nk * 8 + 1] += m[i]
+        out[n_orig * nk * 8 + 2] += (mv0 * mv0 + mv1 * mv1 + mv2 * mv2) / 3.0
+    out[n_orig * nk * 8] = x.shape[0]
+    return out
 
 
 class ShearModeSampler:
@@ -74,14 +106,18 @@ class ShearModeSampler:
         dv = np.array(v, float)
         dv[:, 0] -= self.rate * xc[:, 1]
         m = np.full(len(x), float(m)) if np.ndim(m) == 0 else np.asarray(m, float)
-        origins = sorted(self.open)
-        ks = np.concatenate([self.wavevectors(t, j) for j in origins])
-        row = sample_row(xc, dv, m, ks)
+        origins = sorted(self.open)                            # consecutive: origin j0 + o has k_first + o dky
+        distinct = len(origins) if self.rate != 0.0 else 1     # at rest every origin has k0
+        k_first = self.wavevectors(t, origins[0])
+        dky = 2.0 * np.pi * np.sign(self.rate) * self.numbers[:, 0] / self.box[1]
+        ks = np.concatenate([k_first + np.outer(o * dky, [0.0, 1.0, 0.0]) for o in range(distinct)])
+        row = sheared_sample_row(xc, dv, m, k_first, dky, distinct)
         row = row if self.allreduce is None else self.allreduce(row)
         sums = row[:-3].reshape(len(ks), 8)
         z = (sums[:, 0::2] + 1j * sums[:, 1::2]) / row[-3]
         g = np.einsum("kab,kb->ka", mode_basis(ks), z[:, 1:])
-        modes = np.concatenate([z[:, :1], g], axis=1).reshape(len(origins), len(self.numbers), 4)
+        modes = np.concatenate([z[:, :1], g], axis=1).reshape(distinct, len(self.numbers), 4)
+        modes = np.broadcast_to(modes, (len(origins),) + modes.shape[1:])
         for j, a in zip(origins, modes):
             self.open[j].append(a)
             if len(self.open[j]) == self.lags + 1:
