@@ -1,6 +1,7 @@
 """MD benchmarks against LAMMPS in the same run: the LJ melt and a Kremer-Grest polymer melt.
 
     python scripts/bench_md.py [--steps 500] [--repeats 3] [--skip-polymer] [--out bench_md.json]
+    python scripts/bench_md.py --two-ranks [--steps 300] [--repeats 7]     # 2-rank parallel efficiency
 
 LJ melt (LAMMPS `bench/in.lj`): fcc at rho = 0.8442, 32,000 atoms (20^3 cells), T0 = 1.44,
 LJ cut at 2.5 (not shifted), dt = 0.005, NVE, one core. couplet runs its Verlet list (skin 0.3,
@@ -14,6 +15,11 @@ R0 = 1.5), dt = 0.01, Langevin (gamma = 1) and the DPD thermostat; couplet pushe
 walks apart, writes the configuration as a LAMMPS data file, and LAMMPS runs it with
 `bond_style fene` (FENE plus the WCA of bonded pairs, hence `special_bonds fene`),
 `pair_style lj/cut 1.1225`, skin 0.4 every 1 delay 0 check yes, `fix nve` + `fix langevin`.
+
+Two ranks (`--two-ranks`): the same LJ melt in one `mpiexec -n 2` job, repetition after repetition
+(so both variants see the same machine): the 2-rank run of N, then rank 0 alone with N while rank 1
+naps (the baseline of the efficiency T1 / (2 T2), as scripts/bench_particles.py measures DPD); the
+median over the repetitions of each, and of the per-repetition efficiencies, is reported.
 
 LAMMPS is the `lmp` binary on PATH (or the `lammps` Python module); `pip install "lammps"` brings
 it. It is only a peer for this script, never a dependency of couplet. Prints a table and writes
@@ -107,15 +113,22 @@ def run_lammps(cmd, script: str, workdir: Path) -> dict:
             "neighbor_builds": int(builds.group(1)) if builds else None}
 
 
-def couplet_lj(steps: int, n: int = 20, skin: float = 0.3) -> dict:
+def lj_melt(n: int = 20, skin: float = 0.3, comm=None):
+    """The LJ melt of LAMMPS' bench/in.lj (fcc of n^3 cells) as a Simulation on comm's ranks."""
     from couplet.solvers.md.config import Params
     from couplet.solvers.md.simulation import Simulation
 
     rho = 0.8442
     length = n * (4.0 / rho) ** (1.0 / 3.0)
     p = Params(box=(length,) * 3, rho=rho, T=1.44, rc=2.5, shift=False, dt=0.005, thermostat="none", skin=skin)
-    sim = Simulation(p, seed=87287)
-    assert sim.n == 4 * n ** 3 and sim.md.mode == "verlet"
+    sim = Simulation(p, seed=87287, comm=comm)
+    assert sim.n == 4 * n ** 3
+    return sim
+
+
+def couplet_lj(steps: int, n: int = 20, skin: float = 0.3) -> dict:
+    sim = lj_melt(n, skin)
+    assert sim.md.mode == "verlet"
     sim.integrate(10, "none", p.dt)                  # compiled code loaded, lists allocated
     b0 = sim.md.builds()
     t0 = time.perf_counter()
@@ -213,6 +226,57 @@ def melt_reference(n_chains: int, length: int, t_equil: float, t_prod: float, dt
     return out
 
 
+def timed_lj(sim, steps: int, comm=None) -> float:
+    """Wall seconds of `steps` NVE steps (energies on the last), between barriers on several ranks."""
+    if comm is not None:
+        comm.Barrier()
+    t0 = time.perf_counter()
+    sim.integrate(steps, "none", sim.p.dt, energy_every=steps)
+    if comm is not None:
+        comm.Barrier()
+    return time.perf_counter() - t0
+
+
+def two_ranks_worker(steps: int, repeats: int, skin: float) -> None:
+    """Inside `mpiexec -n 2`: alternate the 2-rank run of the LJ melt and rank 0 alone with it."""
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    two = lj_melt(skin=skin, comm=comm)
+    alone = lj_melt(skin=skin) if comm.rank == 0 else None
+    two.integrate(10, "none", two.p.dt)
+    if alone is not None:
+        alone.integrate(10, "none", alone.p.dt)
+    t_two, t_alone = [], []
+    for _ in range(repeats):
+        t_two.append(timed_lj(two, steps, comm))
+        req = comm.Ibarrier()            # rank 1 naps meanwhile (a spinning wait would take a core)
+        if alone is not None:
+            t_alone.append(timed_lj(alone, steps))
+        while not req.Test():
+            time.sleep(1e-3)
+    if comm.rank == 0:
+        eff = [a / (2 * b) for a, b in zip(t_alone, t_two)]
+        out = {"system": "LJ melt rho=0.8442 rc=2.5 N=32000 dt=0.005 NVE", "steps": steps, "repeats": repeats,
+               "mode_two": two.md.mode, "mode_one": alone.md.mode, "grid": [int(g) for g in two.md.dec.dims],
+               "two_s": t_two, "alone_s": t_alone, "efficiencies": eff,
+               "two_atom_steps_per_s": two.n * steps / statistics.median(t_two),
+               "one_atom_steps_per_s": two.n * steps / statistics.median(t_alone),
+               "efficiency_median": statistics.median(eff),
+               "efficiency_of_medians": statistics.median(t_alone) / (2 * statistics.median(t_two))}
+        print("RESULT " + json.dumps(out))
+
+
+def two_ranks(steps: int, repeats: int, skin: float) -> dict:
+    cmd = ["mpiexec", "-n", "2", sys.executable, __file__, "--worker", "--steps", str(steps), "--repeats",
+           str(repeats), "--skin", str(skin)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise RuntimeError(f"2-rank run failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
+
+
 def median_of(runs: list[dict]) -> float:
     return statistics.median(r["atom_steps_per_s"] for r in runs)
 
@@ -231,7 +295,21 @@ def main(argv=None) -> dict:
                     help="only compute the LAMMPS reference of the polymer-melt case for chains of LENGTH beads")
     ap.add_argument("--melt-chains", type=int, default=287)
     ap.add_argument("--melt-time", type=float, nargs=2, default=(200.0, 400.0), metavar=("T_EQUIL", "T_PROD"))
+    ap.add_argument("--two-ranks", action="store_true",
+                    help="only the LJ melt's 2-rank parallel efficiency (one mpiexec job)")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.worker:
+        return two_ranks_worker(args.steps, args.repeats, args.skin)
+    if args.two_ranks:
+        res = two_ranks(args.steps, args.repeats, args.skin)
+        print(f"LJ melt, {res['steps']} steps x {res['repeats']}, grid {res['grid']}: 1 rank ({res['mode_one']})"
+              f" {res['one_atom_steps_per_s']:.3g}, 2 ranks ({res['mode_two']}) {res['two_atom_steps_per_s']:.3g}"
+              f" atom-steps/s; efficiency median {res['efficiency_median']:.3f}"
+              f" (per repetition: {', '.join(f'{e:.2f}' for e in res['efficiencies'])})")
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(res, indent=1))
+        return res
     if args.melt_reference:
         ref = melt_reference(args.melt_chains, args.melt_reference, *args.melt_time)
         print(json.dumps(ref, indent=1))

@@ -1,7 +1,7 @@
-"""Integrator kernels of the MD solver (mass 1, LJ units), with per-particle counter-based noise.
+"""The MD solver's Langevin integrator (mass 1, LJ units), with per-particle counter-based noise.
 
 velocity Verlet (NVE, and the DPD thermostat, whose pair forces see the half-step velocity as
-in LAMMPS `fix nve` + `pair dpd/tstat`):
+in LAMMPS `fix nve` + `pair dpd/tstat`) is the engine's (particles/integrate.py, lambda = 1/2):
     v += dt/2 f;  x += dt v;  f = F(x, v);  v += dt/2 f
 Langevin by BAOAB (Leimkuhler & Matthews, AMRX 2013: configurational averages exact to O(dt^2)
 with a small constant):
@@ -62,24 +62,6 @@ def normals_array(key, ids):
 
 
 @njit(cache=True, fastmath=True)
-def kick_drift(x, v, f, n, dt):
-    """v += dt/2 f; x += dt v."""
-    h = 0.5 * dt
-    for i in range(n):
-        for d in range(3):
-            v[i, d] += h * f[i, d]
-            x[i, d] += dt * v[i, d]
-
-
-@njit(cache=True, fastmath=True)
-def kick(v, f, n, dt):
-    h = 0.5 * dt
-    for i in range(n):
-        for d in range(3):
-            v[i, d] += h * f[i, d]
-
-
-@njit(cache=True, fastmath=True)
 def baoab_first(x, v, f, ids, n, dt, c1, c2, key):
     """B A O A of BAOAB: the force of the new positions and the last B follow."""
     h = 0.5 * dt
@@ -100,16 +82,3 @@ def baoab_first(x, v, f, ids, n, dt, c1, c2, key):
         v[i, 0] = v0
         v[i, 1] = v1
         v[i, 2] = v2
-
-
-@njit(cache=True)
-def kinetic_sums(v, wlocal, n):
-    """[sum v_x, sum v_y, sum v_z, sum v^2, count] over own rows."""
-    out = np.zeros(5)
-    for i in range(n):
-        if wlocal[i] > 0.5:
-            for d in range(3):
-                out[d] += v[i, d]
-                out[3] += v[i, d] * v[i, d]
-            out[4] += 1.0
-    return out

@@ -22,6 +22,10 @@ Their share of the virial trace is summed into
 
 `soft_pair` is the cosine push-off potential U = A (1 + cos(pi r / rc)) (LAMMPS `pair soft`)
 used to separate overlapping random-walk chains before WCA is switched on.
+
+Each pair function is compiled twice: into the engine's cell loop (`*_loop`) and into its Verlet
+list loop (`*_list`, particles/verlet.py), which walks pairs up to rc + skin and drops those
+beyond rc by a multiply.
 """
 from __future__ import annotations
 
@@ -32,6 +36,7 @@ from numba import njit
 
 from couplet.solvers.particles.pairs import make_pair_loop
 from couplet.solvers.particles.rng import pair_uniform
+from couplet.solvers.particles.verlet import make_list_loop
 
 WCA_RC = 2.0 ** (1.0 / 6.0)
 
@@ -83,7 +88,7 @@ def lj_dpd_pair(i, j, dx, dy, dz, r2, data, par):
     a = c12 * ir6
     fr = inside * ir6 * (12.0 * a - 6.0 * c6) * ir2
     e = inside * (ir6 * (a - c6) - e_shift)
-    rinv = math.sqrt(ir2)                      # the arithmetic of the Verlet kernel (verlet._dpd)
+    rinv = math.sqrt(ir2)
     w = max(1.0 - r2 * rinv * inv_rct, 0.0)
     edv = (dx * (v[i, 0] - v[j, 0]) + dy * (v[i, 1] - v[j, 1]) + dz * (v[i, 2] - v[j, 2])) * rinv
     ft = (sig * pair_uniform(key, ids[i], ids[j]) - gamma * w * edv) * w * rinv
@@ -105,6 +110,10 @@ lj_dpd_loop = make_pair_loop(lj_dpd_pair)
 soft_loop = make_pair_loop(soft_pair)
 lj_loop_fast = make_pair_loop(lj_pair, virial=False)          # steps that measure nothing
 lj_dpd_loop_fast = make_pair_loop(lj_dpd_pair, virial=False)
+lj_list = make_list_loop(lj_pair)
+lj_list_fast = make_list_loop(lj_pair, virial=False)
+lj_dpd_list = make_list_loop(lj_dpd_pair)
+lj_dpd_list_fast = make_list_loop(lj_dpd_pair, virial=False)
 
 
 # ----------------------------------------------------------------------------- numpy twins

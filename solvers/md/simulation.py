@@ -14,7 +14,9 @@ import numpy as np
 from .bonds import Topology
 from .config import WCA_RC, Params
 from .initial import fcc_lattice, maxwell_velocities, random_walk_chains
-from .integrate import baoab_first, kick, kick_drift, kinetic_sums, langevin_key
+from couplet.solvers.particles.integrate import kick, kick_drift, local_sums
+
+from .integrate import baoab_first, langevin_key
 from .observables import thermo
 from .system import MDSystem
 
@@ -46,6 +48,7 @@ class Simulation:
         self.step = 0
         self.t = 0.0
         self.acc = None
+        self._mobile = np.ones(1, np.bool_)        # one particle type, mobile (the engine's integrator)
         self.set_potential()
 
     # ------------------------------------------------------------------ set-up
@@ -83,17 +86,18 @@ class Simulation:
         c1 = float(np.exp(-g * dt))
         c2 = float(np.sqrt((1.0 - c1 * c1) * self.p.T))
         last = self.step + steps
+        mobile = self._mobile
         for _ in range(steps):
             self.step += 1
-            p = md.p
+            p = md.p                       # own particles are rows [0, n_local), the ghosts follow
             if kind == "langevin":
-                baoab_first(p.x, p.v, p.f, p.id, p.n, dt, c1, c2, langevin_key(self.seed, self.step))
+                baoab_first(p.x, p.v, p.f, p.id, p.n_local, dt, c1, c2, langevin_key(self.seed, self.step))
             else:
-                kick_drift(p.x, p.v, p.f, p.n, dt)
+                kick_drift(p.x, p.v, p.f, p.vt, p.n_local, dt, 1.0, 0.5, mobile, p.type, False)
             self.acc = md.forces(self.step, self.t + dt,
                                  energy=self.step % energy_every == 0 or self.step == last)
             p = md.p
-            kick(p.v, p.f, p.n, dt)
+            kick(p.v, p.f, p.n_local, dt, 1.0, mobile, p.type)
             self.t += dt
             if on_step is not None:
                 on_step(self)
@@ -126,7 +130,7 @@ class Simulation:
     def sample(self, kind: str) -> dict:
         """Thermodynamic sample of the current state (reduced over ranks)."""
         p = self.md.p
-        kin = kinetic_sums(p.v, p.wlocal, p.n)
+        kin = local_sums(p.v, p.wlocal, p.type, self._mobile, p.n, 1.0)
         tot = self.md.dec.allreduce(np.concatenate([kin, self.acc]))
         return thermo(tot[:5], tot[5:], float(np.prod(self.box)), self.dof(kind), self.n)
 

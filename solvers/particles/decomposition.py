@@ -23,6 +23,11 @@ at most one brick per step. Lees-Edwards (flow along x, gradient along y, shear 
 the image above the box sits at (x + delta, y + Ly) with velocity v + (U, 0, 0), U = gdot Ly,
 delta = U t mod Lx. Under Lees-Edwards the flow axis x may not be split.
 
+A *ghost plan* (`GhostPlan`, recorded by `exchange_ghosts(p, t, plan)`) keeps which rows went to
+which neighbour and which rows the ghosts landed in; until the next exchange, `refresh_ghosts`
+sends only the new positions (and velocities) of the same rows, and `return_ghost_sums` the
+forces on the ghosts back along the same routes (Verlet lists, verlet.py).
+
 `exchange` is `start_exchange` (all but the last axis's messages received; those sent) and
 `finish_exchange` (received): between the two a solver computes what needs no ghosts. A send is
 waited for only before a collective (`wait_sends`), not at once, which would cost a round trip per
@@ -42,6 +47,8 @@ from .cells import CellGrid
 TAG_TO_LO, TAG_TO_HI = 301, 302
 TAG_VALUES = 2                 # added to the two tags above for messages of ghost values
 TAG_SUMS = 4                   # and for the sums on ghosts returned to their owners
+TAG_REFRESH = 6                # and for the ghost refreshes of a ghost plan
+TAG_RETURN = 8                 # and for the sums returned along a ghost plan
 MAX_SENDS_IN_FLIGHT = 8  # this many sends kept before the completed ones are released (testing costs)
 SPIN_S = 3e-4          # poll this long before napping (a neighbour in step answers within microseconds)
 NAP_S = 1e-5           # then sleep this long between polls (the kernel rounds it up to some 50 us)
@@ -81,6 +88,27 @@ def choose_grid(size: int, box, rc: float, lees_edwards: bool = False):
     return tuple(int(v) for v in best)
 
 
+class GhostPlan:
+    """The routes of one ghost exchange, axis by axis: the rows sent down and up, their periodic
+    image shift, and the rows the ghosts from above and from below were appended to. Rows are
+    those of the particle arrays; `permuted` follows a reordering of them."""
+
+    def __init__(self):
+        self.axes = []      # [d, rows_lo, rows_hi, image_lo, image_hi, from_hi_rows, from_lo_rows]
+
+    def permuted(self, order: np.ndarray) -> None:
+        """The rows after p.permute(order) (new row k = old row order[k])."""
+        inv = np.empty(len(order), np.int64)
+        inv[order] = np.arange(len(order))
+        for entry in self.axes:
+            for k in (1, 2, 5, 6):
+                entry[k] = inv[entry[k]]
+
+    @property
+    def n_ghosts(self) -> int:
+        return int(sum(len(e[5]) + len(e[6]) for e in self.axes))
+
+
 class Decomposition:
     """This rank's brick, its neighbours, and the exchanges of a step.
 
@@ -103,6 +131,7 @@ class Decomposition:
         self.wait_s = 0.0              # of which waiting for neighbours
         self.wait_cpu_s = 0.0          # CPU seconds burnt while waiting (polling)
         self._sends_in_flight = []     # (requests, buffers, what) of sends not known complete yet
+        self._plan = None              # the GhostPlan an exchange_ghosts is recording
         if self.le and not (self.periodic[0] and self.periodic[1]):
             raise DecompositionError("lees_edwards: needs periodic x and y")
         if np.any(self.box < 2 * self.rc):
@@ -171,9 +200,16 @@ class Decomposition:
         """Fold positions and move particles that left this brick to their owner (no ghosts)."""
         self.exchange(p, t, ghosts=False)
 
-    def exchange_ghosts(self, p, t: float) -> None:
-        """Append ghost copies of the particles within rc of this brick's faces (after `migrate`)."""
-        self.exchange(p, t, migrate=False)
+    def exchange_ghosts(self, p, t: float, plan: GhostPlan | None = None) -> None:
+        """Append ghost copies of the particles within rc of this brick's faces (after `migrate`);
+        with a plan, record the routes in it (for `refresh_ghosts` and `return_ghost_sums`)."""
+        if plan is not None and self.le:
+            raise DecompositionError("ghost plans: not under Lees-Edwards (the image shift changes in time)")
+        self._plan = plan
+        try:
+            self.exchange(p, t, migrate=False)
+        finally:
+            self._plan = None
 
     def exchange(self, p, t: float, migrate: bool = True, ghosts: bool = True) -> None:
         """Fold positions, move particles that left this brick to their owner, receive ghosts.
@@ -227,20 +263,24 @@ class Decomposition:
         # crossing the box face: periodic image (and the Lees-Edwards shift on the gradient axis)
         image_lo = 1.0 if self.periodic[d] and self.coords[d] == 0 else 0.0
         image_hi = -1.0 if self.periodic[d] and self.coords[d] == self.dims[d] - 1 else 0.0
-        to_lo, to_hi, leave, stay = _select_pack(
+        to_lo, to_hi, leave, stay, rows_lo, rows_hi = _select_pack(
             p.x, p.v, p.vt, p.separate_vt, p.id, p.type, p.wlocal, p.n, d, self.lo[d], self.hi[d], self.rc,
             split, send_lo, send_hi, bool(ghosts and self.band_lo[d]), bool(ghosts and self.band_hi[d]),
             bool(ghosts and self.ghost_lo[d]), bool(ghosts and self.ghost_hi[d]),
             image_lo, image_hi, self.box, self.le and d == 1, delta, U)
         p.make_ghosts(stay)                       # emigrants still within rc stay here as ghosts
         p.remove(leave)
+        if self._plan is not None:      # (ghosts only: nothing left or stayed)
+            self._plan.axes.append([d, rows_lo, rows_hi, image_lo, image_hi, None, None])
         return self._post(d, to_lo, to_hi)
 
     def _receive_axis(self, p, pending) -> None:
         """Append what arrived along the pending axis: immigrants as own particles, the rest as ghosts."""
         d = pending[0]
         tol = 1e-9 * self.box[d]
+        landed = []
         for buf in self._collect(pending, "particle exchange"):
+            landed.append(np.arange(p.n, p.n + len(buf), dtype=np.int64))
             if len(buf) == 0:
                 continue
             p.reserve(p.n + len(buf))
@@ -252,6 +292,39 @@ class Decomposition:
                     f" axis {'xyz'[d]} in one step; reduce dt or use fewer ranks")
             p.n += len(buf)
             p.n_local += n_mig
+        if self._plan is not None:
+            self._plan.axes[-1][5:7] = landed
+
+    def refresh_ghosts(self, p, plan: GhostPlan, velocities: bool = True) -> None:
+        """Give the ghost rows of the plan their owners' current positions (and velocities), along
+        the plan's routes axis by axis (a ghost of an earlier axis is sent on as it was received)."""
+        t_start = time.perf_counter()
+        try:
+            cols = 6 if velocities else 3
+            for d, rows_lo, rows_hi, image_lo, image_hi, from_hi, from_lo in plan.axes:
+                bufs = [_pack_refresh(p.x, p.v, rows, cols, d, sign * self.box[d])
+                        for rows, sign in ((rows_lo, image_lo), (rows_hi, image_hi))]
+                got_hi, got_lo = self._collect(self._post(d, bufs[0], bufs[1], TAG_REFRESH), "ghost refresh")
+                for rows, got in ((from_hi, got_hi), (from_lo, got_lo)):
+                    if len(got) != len(rows):
+                        raise DecompositionError("ghost refresh: a neighbour sent another number of rows than"
+                                                 " at the exchange that made the plan")
+                    _unpack_refresh(got, p.x, p.v, rows, cols)
+        finally:
+            self.exchange_s += time.perf_counter() - t_start
+
+    def return_ghost_sums(self, p, plan: GhostPlan, arr: np.ndarray) -> None:
+        """Add the ghost rows of arr ([n, k] floats with the rows of p, forces) to their owners'
+        rows, along the plan's routes backwards (Newton's third law across ranks with a plan)."""
+        t_start = time.perf_counter()
+        try:
+            for d, rows_lo, rows_hi, _, _, from_hi, from_lo in reversed(plan.axes):
+                got_hi, got_lo = self._collect(self._post(d, arr[from_lo], arr[from_hi], TAG_RETURN),
+                                               "ghost sums")
+                _add_rows(arr, rows_lo, got_lo, 0)
+                _add_rows(arr, rows_hi, got_hi, 0)
+        finally:
+            self.exchange_s += time.perf_counter() - t_start
 
     def exchange_ghost_values(self, p, values: np.ndarray) -> None:
         """Give every ghost row of p its owner's value: values [n] or [n, k] (floats, rows of p).
@@ -548,7 +621,33 @@ def _select_pack(x, v, vt, has_vt, ids, types, wlocal, n, d, lo, hi, rc, split, 
                     buf[k, 3] += sign * U
                     if has_vt:
                         buf[k, 6] += sign * U
-    return out[0], out[1], leave, stay
+    return out[0], out[1], leave, stay, rows_lo, rows_hi
+
+
+@njit(cache=True)
+def _pack_refresh(x, v, rows, cols, d, shift):
+    """[x v] (or [x]) of these rows, x shifted by `shift` along d (the receiver's image)."""
+    buf = np.empty((rows.shape[0], cols))
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        for t in range(3):
+            buf[k, t] = x[i, t]
+        buf[k, d] += shift
+        if cols == 6:
+            for t in range(3):
+                buf[k, 3 + t] = v[i, t]
+    return buf
+
+
+@njit(cache=True)
+def _unpack_refresh(buf, x, v, rows, cols):
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        for t in range(3):
+            x[i, t] = buf[k, t]
+        if cols == 6:
+            for t in range(3):
+                v[i, t] = buf[k, 3 + t]
 
 
 @njit(inline="always")

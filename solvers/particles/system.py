@@ -7,7 +7,12 @@
     system.refresh_pairs(t, pair_pass)         # both, the interior pairs while the ghosts travel
 
 A step of a solver: `p.drop_ghosts()`, move own particles, `refresh(t)` and pair loops (or
-`refresh_pairs`), kick.
+`refresh_pairs`), kick. With Verlet lists (`verlet.VerletList(system, rc, skin)`, ghost width
+>= rc + skin) a step is instead `update(t)` (a build, or the ghosts refreshed) and `pairs(...)`.
+
+`ghost` (default rc) is the width of the ghost layer: wider than the pair cut-off where a solver
+needs more of its neighbours' particles (bond partners, a Verlet skin); `set_cutoff` changes the
+pair cut-off of the cell loop up to that width.
 
 With `newton=True` (pair forces equal and opposite) and ghosts along one split axis only, a pair
 across ranks is computed once and the forces on ghosts go back to their owners
@@ -20,21 +25,19 @@ import time
 import numpy as np
 
 from . import pairs
-from .cells import sort_by_cell
+from .cells import CellGrid, sort_by_cell
 from .decomposition import Decomposition, DecompositionError
 from .state import Particles
 
 
 class ParticleSystem:
     def __init__(self, comm, box, periodic, rc, shear_rate=None, grid=None, separate_vt=False,
-                 timeout: float = 120.0, newton: bool = False):
-        self.dec = Decomposition(comm, box, periodic, rc, shear_rate=shear_rate, grid=grid, timeout=timeout,
-                                 newton=newton)
+                 timeout: float = 120.0, newton: bool = False, ghost: float | None = None):
+        self.dec = Decomposition(comm, box, periodic, rc if ghost is None else max(ghost, rc),
+                                 shear_rate=shear_rate, grid=grid, timeout=timeout, newton=newton)
         self.box = self.dec.box
-        self.rc = float(rc)
-        self.grid = self.dec.cell_grid()
         self.p = Particles(1024, separate_vt=separate_vt)
-        self.cell_start = np.zeros(self.grid.n_cells + 1, np.int64)
+        self.set_cutoff(rc)
         self._no_pvir = np.zeros((1, 6))
         self._ones = np.ones(0)
         self.sort_s = 0.0                  # wall seconds spent sorting, and in the pair passes
@@ -43,6 +46,15 @@ class ParticleSystem:
     @property
     def rank(self) -> int:
         return self.dec.rank
+
+    def set_cutoff(self, rc: float) -> None:
+        """The pair cut-off of the cell loop (its grid is rebuilt), at most the ghost width."""
+        if rc > self.dec.rc + 1e-12:
+            raise ValueError(f"rc: the cut-off {rc:g} exceeds the ghost layer {self.dec.rc:g} this system was built for")
+        self.rc = float(rc)
+        d = self.dec
+        self.grid = CellGrid.build(d.lo, d.hi, self.rc, d.ghost_lo, d.ghost_hi, d.wrap, d.box)
+        self.cell_start = np.zeros(self.grid.n_cells + 1, np.int64)
 
     def pair_weights(self):
         """The per-row weights pair loops give the virial and energy of a pair, 0.5 (w_i + w_j):
