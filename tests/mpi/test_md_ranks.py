@@ -1,6 +1,9 @@
-"""Rank independence of the MD solver: 1 rank (Verlet lists) and 2 ranks (cells, ghosts, migration)
-give the same trajectory with the DPD thermostat on, for an LJ fluid and for a FENE melt whose
-bonds cross the rank boundary. In-process twin: test_md_dynamics.test_cell_and_verlet_search_...
+"""Rank independence of the MD solver: 1 rank (Verlet lists) and 2 ranks give the same trajectory
+with the DPD thermostat on, for an LJ fluid and for a FENE melt whose bonds cross the rank
+boundary. On 2 ranks the LJ fluid runs Verlet lists with a ghost plan in Newton mode where the
+bricks are wide enough for ghosts of rc + skin (box 11.4), cells every step where they are not
+(box 10.4); the melt (ghosts on both sides for the bonds) runs cells at box 7 and lists at box 8.
+In-process twin: test_md_dynamics.test_cell_and_verlet_search_...
 """
 import h5py
 import numpy as np
@@ -24,19 +27,27 @@ def run(tmp_path, case, ranks, overrides):
     return summary, final_state(out)
 
 
-@pytest.mark.parametrize("case,overrides", [
-    ("lj-fluid", ["domains.md.params.box=[10.4, 6.0, 6.0]", 'domains.md.params.thermostat="dpd"',
-                  "domains.md.params.gamma=2.0", "run.t_equil=0.5", "run.t_end=1.0",
-                  "domains.md.params.drift_steps=50"]),
-    ("polymer-melt", ["domains.md.params.box=[7.0, 7.0, 7.0]", "domains.md.params.pushoff_steps=200",
-                      "domains.md.params.dt=0.005", "run.t_equil=0.25", "run.t_end=0.75",
-                      "domains.md.params.drift_steps=50", "domains.md.params.structure_every=50"]),
+LJ = ['domains.md.params.thermostat="dpd"', "domains.md.params.gamma=2.0", "run.t_equil=0.5", "run.t_end=1.0",
+      "domains.md.params.drift_steps=50"]
+MELT = ["domains.md.params.dt=0.005", "run.t_equil=0.25", "run.t_end=0.75",
+        "domains.md.params.drift_steps=50", "domains.md.params.structure_every=50"]
+
+
+@pytest.mark.parametrize("case,overrides,lists_on_two", [
+    ("lj-fluid", ["domains.md.params.box=[10.4, 6.0, 6.0]", *LJ], False),
+    ("lj-fluid", ["domains.md.params.box=[11.4, 6.0, 6.0]", *LJ], True),
+    ("polymer-melt", ["domains.md.params.box=[7.0, 7.0, 7.0]", "domains.md.params.pushoff_steps=200", *MELT], False),
+    ("polymer-melt", ["domains.md.params.box=[8.0, 8.0, 8.0]", "domains.md.params.pushoff_steps=400", *MELT], True),
 ])
-def test_one_and_two_ranks_give_the_same_trajectory(tmp_path, case, overrides):
+def test_one_and_two_ranks_give_the_same_trajectory(tmp_path, case, overrides, lists_on_two):
     s1, (id1, x1, v1, step1) = run(tmp_path, case, 1, overrides)
     s2, (id2, x2, v2, step2) = run(tmp_path, case, 2, overrides)
     assert s1["metrics"]["ranks"] == 1 and s2["metrics"]["ranks"] == 2
-    assert s1["metrics"]["verlet_builds"] > 0 and s2["metrics"]["verlet_builds"] == 0
+    assert s1["metrics"]["verlet_builds"] > 0
+    if lists_on_two:      # the same positions trigger the same builds
+        assert s2["metrics"]["verlet_builds"] == s1["metrics"]["verlet_builds"]
+    else:
+        assert s2["metrics"]["verlet_builds"] == 0
     assert step1 == step2 > 100
     np.testing.assert_array_equal(id1, id2)
     box = np.asarray(s1["config"]["domains"]["md"]["params"]["box"])
