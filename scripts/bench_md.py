@@ -17,9 +17,12 @@ walks apart, writes the configuration as a LAMMPS data file, and LAMMPS runs it 
 `pair_style lj/cut 1.1225`, skin 0.4 every 1 delay 0 check yes, `fix nve` + `fix langevin`.
 
 Two ranks (`--two-ranks`): the same LJ melt in one `mpiexec -n 2` job, repetition after repetition
-(so both variants see the same machine): the 2-rank run of N, then rank 0 alone with N while rank 1
-naps (the baseline of the efficiency T1 / (2 T2), as scripts/bench_particles.py measures DPD); the
-median over the repetitions of each, and of the per-repetition efficiencies, is reported.
+(so all variants see the same machine), as scripts/bench_particles.py measures DPD: the 2-rank run
+of N; two independent one-rank runs of the halves at the same time; rank 0 alone with N while rank
+1 naps (the baseline of the efficiency T1 / (2 T2)). Reported: the median of the per-repetition
+efficiencies, the 2-rank step against the concurrent halves (the decomposition's own cost, on a
+machine where two processes get less than twice one), and T1 / (2 T2) in CPU seconds with polling
+excluded (the step as if each rank had a core of its own).
 
 LAMMPS is the `lmp` binary on PATH (or the `lammps` Python module); `pip install "lammps"` brings
 it. It is only a peer for this script, never a dependency of couplet. Prints a table and writes
@@ -113,16 +116,18 @@ def run_lammps(cmd, script: str, workdir: Path) -> dict:
             "neighbor_builds": int(builds.group(1)) if builds else None}
 
 
-def lj_melt(n: int = 20, skin: float = 0.3, comm=None):
-    """The LJ melt of LAMMPS' bench/in.lj (fcc of n^3 cells) as a Simulation on comm's ranks."""
+def lj_melt(n: int = 20, skin: float = 0.3, comm=None, half: bool = False):
+    """The LJ melt of LAMMPS' bench/in.lj (fcc of n^3 cells) as a Simulation on comm's ranks;
+    half: its first half along x (n/2 x n x n cells)."""
     from couplet.solvers.md.config import Params
     from couplet.solvers.md.simulation import Simulation
 
     rho = 0.8442
     length = n * (4.0 / rho) ** (1.0 / 3.0)
-    p = Params(box=(length,) * 3, rho=rho, T=1.44, rc=2.5, shift=False, dt=0.005, thermostat="none", skin=skin)
+    box = (length / 2 if half else length, length, length)
+    p = Params(box=box, rho=rho, T=1.44, rc=2.5, shift=False, dt=0.005, thermostat="none", skin=skin)
     sim = Simulation(p, seed=87287, comm=comm)
-    assert sim.n == 4 * n ** 3
+    assert sim.n == 4 * n ** 3 // (2 if half else 1)
     return sim
 
 
@@ -226,44 +231,62 @@ def melt_reference(n_chains: int, length: int, t_equil: float, t_prod: float, dt
     return out
 
 
-def timed_lj(sim, steps: int, comm=None) -> float:
-    """Wall seconds of `steps` NVE steps (energies on the last), between barriers on several ranks."""
+def timed_lj(sim, steps: int, comm=None) -> tuple[float, float]:
+    """Wall seconds of `steps` NVE steps (energies on the last), between barriers on several ranks,
+    and this rank's CPU seconds of them less those burnt polling for neighbours."""
+    dec = sim.md.dec
     if comm is not None:
         comm.Barrier()
-    t0 = time.perf_counter()
+    w0, c0, t0 = dec.wait_cpu_s, time.process_time(), time.perf_counter()
     sim.integrate(steps, "none", sim.p.dt, energy_every=steps)
+    cpu = time.process_time() - c0 - (dec.wait_cpu_s - w0)
     if comm is not None:
         comm.Barrier()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, cpu
 
 
 def two_ranks_worker(steps: int, repeats: int, skin: float) -> None:
-    """Inside `mpiexec -n 2`: alternate the 2-rank run of the LJ melt and rank 0 alone with it."""
+    """Inside `mpiexec -n 2`, repetition after repetition: the 2-rank run of the LJ melt; two
+    independent one-rank runs of its halves at the same time (what two processes get from the
+    cores now); rank 0 alone with the whole melt while rank 1 naps."""
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
-    two = lj_melt(skin=skin, comm=comm)
+    two, half = lj_melt(skin=skin, comm=comm), lj_melt(skin=skin, half=True)
     alone = lj_melt(skin=skin) if comm.rank == 0 else None
-    two.integrate(10, "none", two.p.dt)
-    if alone is not None:
-        alone.integrate(10, "none", alone.p.dt)
-    t_two, t_alone = [], []
+    for sim in (two, half, alone):
+        if sim is not None:
+            sim.integrate(10, "none", sim.p.dt)
+    t_two, t_half, t_alone, c_two, c_alone = [], [], [], [], []
     for _ in range(repeats):
-        t_two.append(timed_lj(two, steps, comm))
+        wall, cpu = timed_lj(two, steps, comm)
+        t_two.append(wall)
+        c_two.append(comm.allreduce(cpu, op=MPI.MAX))        # the busier rank
+        comm.Barrier()
+        t_half.append(comm.allreduce(timed_lj(half, steps)[0], op=MPI.MAX))
         req = comm.Ibarrier()            # rank 1 naps meanwhile (a spinning wait would take a core)
         if alone is not None:
-            t_alone.append(timed_lj(alone, steps))
+            wall, cpu = timed_lj(alone, steps)
+            t_alone.append(wall)
+            c_alone.append(cpu)
         while not req.Test():
             time.sleep(1e-3)
+    two.md.dec.wait_sends()
     if comm.rank == 0:
+        med = statistics.median
         eff = [a / (2 * b) for a, b in zip(t_alone, t_two)]
         out = {"system": "LJ melt rho=0.8442 rc=2.5 N=32000 dt=0.005 NVE", "steps": steps, "repeats": repeats,
                "mode_two": two.md.mode, "mode_one": alone.md.mode, "grid": [int(g) for g in two.md.dec.dims],
-               "two_s": t_two, "alone_s": t_alone, "efficiencies": eff,
-               "two_atom_steps_per_s": two.n * steps / statistics.median(t_two),
-               "one_atom_steps_per_s": two.n * steps / statistics.median(t_alone),
-               "efficiency_median": statistics.median(eff),
-               "efficiency_of_medians": statistics.median(t_alone) / (2 * statistics.median(t_two))}
+               "two_s": t_two, "half_s": t_half, "alone_s": t_alone, "two_busy_cpu_s": c_two, "alone_cpu_s": c_alone,
+               "efficiencies": eff,
+               "two_atom_steps_per_s": two.n * steps / med(t_two),
+               "one_atom_steps_per_s": two.n * steps / med(t_alone),
+               "efficiency_median": med(eff),
+               "efficiency_of_medians": med(t_alone) / (2 * med(t_two)),
+               # the decomposition alone (ghosts, messages, imbalance): the halves run at the same time
+               "efficiency_vs_halves_median": med([h / b for h, b in zip(t_half, t_two)]),
+               # the busier rank's CPU time of the work, polling excluded: each rank with a core of its own
+               "efficiency_cpu_median": med([a / (2 * b) for a, b in zip(c_alone, c_two)])}
         print("RESULT " + json.dumps(out))
 
 
@@ -306,7 +329,9 @@ def main(argv=None) -> dict:
         print(f"LJ melt, {res['steps']} steps x {res['repeats']}, grid {res['grid']}: 1 rank ({res['mode_one']})"
               f" {res['one_atom_steps_per_s']:.3g}, 2 ranks ({res['mode_two']}) {res['two_atom_steps_per_s']:.3g}"
               f" atom-steps/s; efficiency median {res['efficiency_median']:.3f}"
-              f" (per repetition: {', '.join(f'{e:.2f}' for e in res['efficiencies'])})")
+              f" (per repetition: {', '.join(f'{e:.2f}' for e in res['efficiencies'])});"
+              f" vs the halves at the same time {res['efficiency_vs_halves_median']:.3f};"
+              f" CPU time (polling excluded) {res['efficiency_cpu_median']:.3f}")
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(res, indent=1))
         return res

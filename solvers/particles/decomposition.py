@@ -507,6 +507,18 @@ class Decomposition:
         self.wait_sends()
         return float(self.comm.allreduce(float(value), op=MPI.MAX))
 
+    def any_rank(self, flag: bool) -> bool:
+        """Whether flag is true on any rank: a non-blocking allreduce waited for by polling with
+        naps (a blocking one spins, which takes the core a busier neighbour needs)."""
+        if self.comm is None:
+            return bool(flag)
+        from mpi4py import MPI
+
+        mine, out = np.array([1.0 if flag else 0.0]), np.zeros(1)
+        req = self.comm.Iallreduce(mine, out, op=MPI.MAX)
+        self._poll(req.Test, "any_rank")
+        return bool(out[0] > 0.5)
+
     def gather_rows(self, *arrays):
         """Rows of every rank stacked on rank 0 (None elsewhere), one result per array."""
         if self.comm is None:

@@ -266,7 +266,7 @@ class VerletList:
         p = self.system.p
         mine = (self.lists is None or self.x0.shape[0] != p.n_local
                 or max_displacement2(p.x, self.x0, p.n_local) > 0.25 * self.skin * self.skin)
-        return self.system.dec.allmax(1.0 if mine else 0.0) > 0.5
+        return self.system.dec.any_rank(mine)
 
     def update(self, t: float, velocities: bool = True) -> bool:
         """Build the lists if needed, else refresh the ghosts' positions (and velocities); returns
