@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from couplet.solvers.particles.forces import dpd_thermostat, e_dot_vij
 from couplet.solvers.particles.pairs import make_pair_loop, make_pair_sweep
 from couplet.solvers.particles.rng import pair_uniform
 
@@ -45,10 +46,10 @@ def dpd_pair(i, j, dx, dy, dz, r2, data, par):
     rinv = 1.0 / r
     w = 1.0 - r * inv_rc
     wr = _weight_r(w, p)
-    edv = (dx * (v[i, 0] - v[j, 0]) + dy * (v[i, 1] - v[j, 1]) + dz * (v[i, 2] - v[j, 2])) * rinv
+    edv = e_dot_vij(i, j, dx, dy, dz, rinv, v)
     xi = pair_uniform(key, ids[i], ids[j])
     a = a_t[ti, tj]
-    fm = (a * w + (s_t[ti, tj] * xi - g_t[ti, tj] * wr * edv) * wr) * rinv
+    fm = (a * w + dpd_thermostat(xi, edv, wr, g_t[ti, tj], s_t[ti, tj])) * rinv
     return fm * dx, fm * dy, fm * dz, 0.5 * a * rc * w * w
 
 

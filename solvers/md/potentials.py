@@ -36,6 +36,7 @@ from numba import njit
 
 from couplet.solvers.particles.pairs import make_pair_loop
 from couplet.solvers.particles.rng import pair_uniform
+from couplet.solvers.particles.forces import dpd_thermostat, e_dot_vij, lj
 from couplet.solvers.particles.verlet import make_list_loop
 
 WCA_RC = 2.0 ** (1.0 / 6.0)
@@ -66,11 +67,8 @@ def lj_force(r, epsilon: float = 1.0, sigma: float = 1.0):
 def lj_pair(i, j, dx, dy, dz, r2, data, par):
     """LJ 12-6 (cut at the loop's rc, shifted by e_shift). data unused; par = (c12, c6, e_shift)."""
     c12, c6, e_shift = par
-    ir2 = 1.0 / r2
-    ir6 = ir2 * ir2 * ir2
-    a = c12 * ir6
-    fr = ir6 * (12.0 * a - 6.0 * c6) * ir2
-    return fr * dx, fr * dy, fr * dz, ir6 * (a - c6) - e_shift
+    fr, e = lj(r2, c12, c6, e_shift)
+    return fr * dx, fr * dy, fr * dz, e
 
 
 @njit(inline="always")
@@ -83,15 +81,13 @@ def lj_dpd_pair(i, j, dx, dy, dz, r2, data, par):
     v, ids, wl, tv = data
     c12, c6, e_shift, rc2, key, gamma, sig, inv_rct = par
     inside = 1.0 if r2 < rc2 else 0.0
-    ir2 = 1.0 / r2
-    ir6 = ir2 * ir2 * ir2
-    a = c12 * ir6
-    fr = inside * ir6 * (12.0 * a - 6.0 * c6) * ir2
-    e = inside * (ir6 * (a - c6) - e_shift)
-    rinv = math.sqrt(ir2)
+    fr, e = lj(r2, c12, c6, e_shift)
+    fr *= inside
+    e *= inside
+    rinv = math.sqrt(1.0 / r2)
     w = max(1.0 - r2 * rinv * inv_rct, 0.0)
-    edv = (dx * (v[i, 0] - v[j, 0]) + dy * (v[i, 1] - v[j, 1]) + dz * (v[i, 2] - v[j, 2])) * rinv
-    ft = (sig * pair_uniform(key, ids[i], ids[j]) - gamma * w * edv) * w * rinv
+    edv = e_dot_vij(i, j, dx, dy, dz, rinv, v)
+    ft = dpd_thermostat(pair_uniform(key, ids[i], ids[j]), edv, w, gamma, sig) * rinv
     tv[0] += 0.5 * (wl[i] + wl[j]) * ft * r2
     return (fr + ft) * dx, (fr + ft) * dy, (fr + ft) * dz, e
 
