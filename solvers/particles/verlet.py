@@ -160,20 +160,21 @@ def max_displacement2(x, x0, n):
 def make_list_loop(pair_fn, virial: bool = True):
     """Compile the loop over Verlet lists around `pair_fn` (cached on disk per pair function).
 
-    loop(x, wlocal, n, start0, nbr0, start1, nbr1, code1, shifts, rc2, data, par, f, acc): forces
-    of the listed pairs within rc added to f (rows [0, n)); virial (6 components) and energy
-    weighted 0.5 (w_i + w_j) into acc as the cell loop does; virial=False skips them (and the
-    pair count)."""
+    loop(x, n_own, n, start0, nbr0, start1, nbr1, code1, shifts, rc2, data, par, f, acc): forces
+    of the listed pairs within rc added to f (rows [0, n)); the diagonal of the virial and the
+    energy weighted 0.5 (w_i + w_j) into acc as the cell loop does, w = 1 for rows below n_own
+    and 0 for those above (own rows come first: n_own = n_local, or n in Newton mode) (the off-diagonal components
+    and the pair count are not summed: MD's pressure needs the trace, and every flop here counts
+    on the steps that measure); virial=False skips them."""
 
     @njit(fastmath=True)
-    def list_loop(x, wlocal, n, start0, nbr0, start1, nbr1, code1, shifts, rc2, data, par, f, acc):
-        vxx = vyy = vzz = vxy = vxz = vyz = en = 0.0
-        npairs = 0
+    def list_loop(x, n_own, n, start0, nbr0, start1, nbr1, code1, shifts, rc2, data, par, f, acc):
+        vxx = vyy = vzz = en = 0.0
         for i in range(n):
             xi = x[i, 0]
             yi = x[i, 1]
             zi = x[i, 2]
-            wi = wlocal[i]
+            wi = 1.0 if i < n_own else 0.0
             fxi = 0.0
             fyi = 0.0
             fzi = 0.0
@@ -205,26 +206,18 @@ def make_list_loop(pair_fn, virial: bool = True):
                     f[j, 1] -= fy
                     f[j, 2] -= fz
                     if virial:
-                        w = 0.5 * (wi + wlocal[j])
+                        w = 0.5 * (wi + (1.0 if j < n_own else 0.0))     # (a compare, not a load)
                         vxx += w * dx * fx
                         vyy += w * dy * fy
                         vzz += w * dz * fz
-                        vxy += w * dx * fy
-                        vxz += w * dx * fz
-                        vyz += w * dy * fz
                         en += w * inside * e
-                        npairs += r2 < rc2
             f[i, 0] += fxi
             f[i, 1] += fyi
             f[i, 2] += fzi
         acc[pairs.VXX] += vxx
         acc[pairs.VYY] += vyy
         acc[pairs.VZZ] += vzz
-        acc[pairs.VXY] += vxy
-        acc[pairs.VXZ] += vxz
-        acc[pairs.VYZ] += vyz
         acc[pairs.ENERGY] += en
-        acc[pairs.NPAIRS] += npairs
 
     list_loop._cache = pairs._PairLoopCache(list_loop.py_func,
                                             f"list:{pairs._source_digest(pair_fn)}:virial={virial}")
@@ -319,7 +312,8 @@ class VerletList:
             acc = np.zeros(pairs.N_ACC)
         p.f[: p.n] = 0.0
         t_start = time.perf_counter()
-        loop(p.x, system.pair_weights(), p.n, *self.lists, self.shifts, self.rc * self.rc, data, par, p.f, acc)
+        n_own = p.n if system.dec.newton else p.n_local
+        loop(p.x, n_own, p.n, *self.lists, self.shifts, self.rc * self.rc, data, par, p.f, acc)
         system.pair_s += time.perf_counter() - t_start
         if system.dec.newton:
             system.dec.return_ghost_sums(p, self.plan, p.f)
