@@ -134,10 +134,10 @@ def lj_melt(n: int = 20, skin: float = 0.3, comm=None, half: bool = False):
 def couplet_lj(steps: int, n: int = 20, skin: float = 0.3) -> dict:
     sim = lj_melt(n, skin)
     assert sim.md.mode == "verlet"
-    sim.integrate(10, "none", p.dt)                  # compiled code loaded, lists allocated
+    sim.integrate(10, "none", sim.p.dt)                  # compiled code loaded, lists allocated
     b0 = sim.md.builds()
     t0 = time.perf_counter()
-    sim.integrate(steps, "none", p.dt, energy_every=steps)       # energies at the end, as LAMMPS' thermo
+    sim.integrate(steps, "none", sim.p.dt, energy_every=steps)       # energies at the end, as LAMMPS' thermo
     wall = time.perf_counter() - t0
     e = sim.sample("none")
     return {"atom_steps_per_s": sim.n * steps / wall, "seconds": wall, "steps": steps, "atoms": sim.n,

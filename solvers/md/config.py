@@ -28,7 +28,7 @@ class Params:
     thermostat: Literal["dpd", "langevin", "none"] = "dpd"
     gamma: float = 1.0                  # friction: DPD pair friction or Langevin per-particle friction
     rc_thermostat: float | None = None  # DPD thermostat cut-off (default: rc, but at least 1.5 sigma)
-    skin: float = 0.3                   # Verlet-list skin on one rank (0: cell search every step)
+    skin: float = 0.3                   # Verlet-list skin (0: cell search every step)
     chain_length: int = 0               # beads per chain (0: simple fluid from an fcc lattice)
     fene_k: float = 30.0                # Kremer-Grest FENE spring (eps / sigma^2)
     fene_r0: float = 1.5                # FENE maximum extension (sigma)
