@@ -56,3 +56,19 @@ def test_one_and_two_ranks_give_the_same_trajectory(tmp_path, case, overrides, l
     np.testing.assert_allclose(v1, v2, atol=1e-6)
     for key in ("pressure", "potential_energy_per_particle", "kT"):
         assert s1["metrics"][key] == pytest.approx(s2["metrics"][key], rel=1e-8)
+
+
+def test_three_ranks_with_verlet_lists_follow_one_rank(tmp_path):
+    """3 bricks along x: each rank's lower and upper neighbours differ, so the ghost refresh and
+    the Newton-mode force return go to two ranks (on 2 ranks both are the same one)."""
+    overrides = ["domains.md.params.box=[17.4, 6.0, 6.0]", *LJ]
+    s1, (id1, x1, v1, step1) = run(tmp_path, "lj-fluid", 1, overrides)
+    s3, (id3, x3, v3, step3) = run(tmp_path, "lj-fluid", 3, overrides)
+    assert s3["metrics"]["ranks"] == 3 and s3["metrics"]["verlet_builds"] == s1["metrics"]["verlet_builds"] > 0
+    assert step1 == step3 > 100
+    np.testing.assert_array_equal(id1, id3)
+    d = x1 - x3
+    assert np.abs(d - np.array([17.4, 6.0, 6.0]) * np.round(d / [17.4, 6.0, 6.0])).max() < 1e-7
+    np.testing.assert_allclose(v1, v3, atol=1e-6)
+    for key in ("pressure", "potential_energy_per_particle", "kT"):
+        assert s1["metrics"][key] == pytest.approx(s3["metrics"][key], rel=1e-8)
