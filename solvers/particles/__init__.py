@@ -7,9 +7,10 @@
   between builds and refreshed along their recorded routes.
 - `forces`: pair-force pieces two solvers share (LJ 12-6; the DPD dissipative and random force).
 - `rng`: counter-based pair random numbers keyed by (seed, step, min id, max id).
-- `decomposition`: the brick of each rank, migration, ghost layers, periodic and Lees-Edwards images,
-  Newton mode (one-sided ghosts, ghost forces returned to their owners), ghost plans (refresh and
-  return along recorded routes); the engine's only MPI module.
+- `decomposition`: the brick of each rank, its neighbours, periodic and Lees-Edwards images, Newton
+  mode (one-sided ghosts), collectives; with `ghosts` (migration, ghost layers, ghost values and
+  sums, ghost plans: refresh and return along recorded routes), `messages` (neighbour messages
+  with timeouts) and `packing` (numba pack/unpack kernels): the engine's only MPI modules.
 - `state`, `system`: particle arrays and the per-step refresh (migrate, ghosts, sort).
 - `integrate`: velocity-Verlet kicks and drifts (DPD's and MD's); `walls`: frozen layers, reflection, adaptive wall force.
 - `fluctuations`: Fourier modes of density and momentum (complex, L/T split), time correlations over all
