@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import CellGrid
 from .ghosts import DecompositionError, GhostExchange, GhostPlan
 from .messages import NeighbourMessages
 
@@ -142,9 +141,6 @@ class Decomposition(GhostExchange):
         self.messages.wait_sends()
 
     # ------------------------------------------------------------------ geometry
-    def cell_grid(self) -> CellGrid:
-        return CellGrid.build(self.lo, self.hi, self.rc, self.ghost_lo, self.ghost_hi, self.wrap, self.box)
-
     @property
     def newton(self) -> bool:
         return self.newton_axis is not None
