@@ -47,7 +47,7 @@ def run(ctx) -> dict:
     def watch(s):            # every sampling interval: finite data, steps short against the cells
         if s.step % p.sample_every == 0:
             q = s.md.p
-            check_motion(q.x, q.v, q.f, q.n, dt, p.reach, s.step, fix, s.md.dec.allmax)
+            check_motion(q.x, q.v, q.f, q.n_local, dt, p.reach, s.step, fix, s.md.dec.allmax)   # own rows
         ctx.progress(s.t, s.step)
 
     equil_kind = "langevin" if p.thermostat == "none" else p.thermostat
