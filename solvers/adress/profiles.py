@@ -1,0 +1,40 @@
+"""Profiles along x of an AdResS box: molecule (centre-of-mass) density and atom temperature."""
+from __future__ import annotations
+
+import numpy as np
+
+
+class SlabProfiles:
+    """Running sums over samples in bins of a given width along x (the box length divided evenly)."""
+
+    def __init__(self, length: float, width: float, area: float):
+        self.bins = max(int(round(length / width)), 1)
+        self.length = float(length)
+        self.edges = np.linspace(0.0, length, self.bins + 1)
+        self.volume = area * length / self.bins
+        self.count = np.zeros(self.bins)
+        self.ke2 = np.zeros(self.bins)      # sum of m v^2 of atoms
+        self.atoms = np.zeros(self.bins)
+        self.samples = 0
+
+    def _bin(self, x):
+        xw = x - self.length * np.floor(x / self.length)
+        return np.minimum((xw / self.length * self.bins).astype(int), self.bins - 1)
+
+    def add(self, com_x, atom_x, mass, v) -> None:
+        self.count += np.bincount(self._bin(com_x), minlength=self.bins)
+        b = self._bin(atom_x)
+        self.ke2 += np.bincount(b, weights=mass * (v ** 2).sum(1), minlength=self.bins)
+        self.atoms += np.bincount(b, minlength=self.bins)
+        self.samples += 1
+
+    @property
+    def centres(self):
+        return 0.5 * (self.edges[1:] + self.edges[:-1])
+
+    def density(self):
+        return self.count / (self.samples * self.volume)
+
+    def kT(self):
+        """Per-bin kT = sum m v^2 / (3 N) of the atoms (the total momentum is zero)."""
+        return self.ke2 / (3.0 * np.maximum(self.atoms, 1))
