@@ -66,16 +66,18 @@ class AdresSystem:
         self.dw = np.zeros(self.n_mol)
         self.v_md = np.zeros(self.n_mol)
         self.v_cg = np.zeros(self.n_mol)
-        self.energy = {"intra": 0.0, "md": 0.0, "cg": 0.0}
+        self.energy = {"intra": 0.0, "md": 0.0, "cg": 0.0, "tf": 0.0}
+        self.thermoforce = None                             # a ThermoForce on the centres of mass, or None
         self.active = {"atoms": 0, "beads": 0}
 
     def update_weights(self) -> None:
         kernels.centres(self.x, self.mass, self.n_per, self.n_mol, self.box, self.com, self.com_wrapped)
         weights(self.com_wrapped[:, 0], self.reg.xc, self.reg.d_at, self.reg.d_hy, self.box[0], self.w, self.dw)
 
-    def _distance_from_centre(self):
+    def offset(self):
+        """Signed x distance of every centre of mass from the slab centre (minimum image)."""
         s = self.com_wrapped[:, 0] - self.reg.xc
-        return np.abs(s - self.box[0] * np.floor(s / self.box[0] + 0.5))
+        return s - self.box[0] * np.floor(s / self.box[0] + 0.5)
 
     def forces(self) -> np.ndarray:
         """All forces on the atoms into self.f (and the energies into self.energy)."""
@@ -90,7 +92,8 @@ class AdresSystem:
         if not np.isfinite(e_intra):
             raise FloatingPointError("adress: a bond reached the FENE maximum extension R0; reduce dt")
         spread = np.sqrt(((self.x - self.com[self.mol_of_atom]) ** 2).sum(1).max())
-        dist = self._distance_from_centre()
+        off = self.offset()
+        dist = np.abs(off)
         edge_at = self.reg.d_at + self.reg.d_hy            # w > 0 inside this distance
         if self.symmetric:
             atom_mols = dist < edge_at + self.atom_rc + 2.0 * spread
@@ -102,7 +105,12 @@ class AdresSystem:
         e_cg = self._bead_pairs(bead_mols)
         if self.symmetric:
             kernels.add_drift(f, self.mass, self.mol_mass, self.n_per, self.v_md, self.v_cg, self.dw)
-        self.energy.update(intra=e_intra, md=e_md, cg=e_cg)
+        e_tf = 0.0
+        if self.thermoforce is not None:
+            fx, phi = self.thermoforce.forces(off)
+            f[:, 0] += self.mass / self.mol_mass[self.mol_of_atom] * fx[self.mol_of_atom]
+            e_tf = float(phi.sum())
+        self.energy.update(intra=e_intra, md=e_md, cg=e_cg, tf=e_tf)
         return f
 
     def _atom_pairs(self, mols) -> float:
@@ -134,7 +142,7 @@ class AdresSystem:
 
     def potential(self) -> float:
         """The potential of the last `forces()`: for H-AdResS the Hamiltonian's potential
-        V_intra + sum_a [w_a V^MD_a + (1 - w_a) V^CG_a]."""
+        V_intra + sum_a [w_a V^MD_a + (1 - w_a) V^CG_a] (+ the thermodynamic force's potential)."""
         e = self.energy
-        return e["intra"] + e["md"] + e["cg"]
+        return e["intra"] + e["md"] + e["cg"] + e["tf"]
 
