@@ -38,7 +38,7 @@ class Params:
     sample_every: int = 10                # steps between profile and energy samples
     tf_iterations: int = 0                # thermodynamic-force iterations before production (0: plain)
     tf_time: float = 20.0                 # simulated time per iteration (density measured over it)
-    tf_prefactor: float = 1.0             # M / (rho0^2 kappa_T) of F_th <- F_th - prefactor grad rho
+    tf_prefactor: float = 5.0             # 1 / (rho0^2 kappa_T) for the number density (ideal gas: kT / rho0 = 10)
     tf_smooth: float = 1.0                # Gaussian smoothing length of the density profile
     tf_pad: float = 1.0                   # F_th acts on |x - xc| in [d_at - pad, d_at + d_hy + pad]
     plots: bool = True

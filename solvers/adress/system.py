@@ -12,14 +12,13 @@ w > 0 is enough, so the atoms of w = 0 molecules within reach of the hybrid regi
 the atomistic work scales with the atomistic + hybrid volume, the CG work with the rest.
 
 The atoms keep unwrapped positions here (molecules stay whole); the engine gets them folded into
-the box every step. One rank (COMM_SELF): molecules are not split across ranks.
+the box every step. One rank (the engine without a communicator): molecules are not split across ranks.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from mpi4py import MPI
 
 from couplet.solvers.particles.pairs import ENERGY
 from couplet.solvers.particles.system import ParticleSystem
@@ -57,8 +56,8 @@ class AdresSystem:
         self.bead_rc = float(bead_rc)
         self.fene = fene                                    # (k, R0)
         periodic = (True, True, True)
-        self.atoms = ParticleSystem(MPI.COMM_SELF, self.box, periodic, self.atom_rc)
-        self.beads = ParticleSystem(MPI.COMM_SELF, self.box, periodic, self.bead_rc)
+        self.atoms = ParticleSystem(None, self.box, periodic, self.atom_rc)
+        self.beads = ParticleSystem(None, self.box, periodic, self.bead_rc)
         self.f = np.zeros_like(self.x)
         self.com = np.zeros((self.n_mol, 3))
         self.com_wrapped = np.zeros((self.n_mol, 3))

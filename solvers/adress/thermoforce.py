@@ -2,7 +2,8 @@
 
 F_th^{k+1}(s) = F_th^k(s) - prefactor * d rho^k / ds, with s = |X - xc| the distance from the slab
 centre (the profile is symmetrised by folding both sides onto s, smoothed with a Gaussian, then
-differentiated); prefactor stands for M / (rho0^2 kappa_T). F_th acts along x, pointing away from
+differentiated); prefactor stands for 1 / (rho0^2 kappa_T) with rho the molecule number density
+(Fritsch et al. write M / (rho0^2 kappa_T) for the mass density; it is the same force). F_th acts along x, pointing away from
 the centre for F_th > 0, on molecules with s in [d_at - pad, d_at + d_hy + pad] (zero outside, the
 ends tapered by the smoothing). Its potential Phi(s) = -int_0^s F_th keeps the NVE energy defined.
 """
