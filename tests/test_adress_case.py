@@ -65,3 +65,20 @@ def test_thermoforce_update_and_potential():
     _, pp = tf.forces(np.array([6.0 + h]))
     _, pm = tf.forces(np.array([6.0 - h]))
     assert -(pp[0] - pm[0]) / (2 * h) == pytest.approx(-0.02, rel=1e-6)
+
+
+@pytest.mark.mpi
+@pytest.mark.slow
+@pytest.mark.parametrize("form, thermostat", [("symmetric", "none"), ("product", "langevin")])
+def test_full_size(tmp_path, form, thermostat):
+    """The case at full size (about 2 min each on one core): the temperature profile within 5 %
+    (Langevin, and NVE after the Langevin start) and the density within 10 % in every bin of width 2
+    (this short run's bin noise is a few %); the NVE Hamiltonian conserved."""
+    s = run_case("adress-tetrahedral-liquid", out=tmp_path, quiet=True, overrides=[
+        f'domains.adress.params.form="{form}"', f'domains.adress.params.thermostat="{thermostat}"'])
+    assert s["status"] == "ok", s["error"]
+    m = s["metrics"]
+    assert m["kT"] == pytest.approx(1.0, rel=0.02)
+    assert m["kT_deviation"] < 0.05 and m["density_deviation"] < 0.10
+    if thermostat == "none":
+        assert m["energy_drift"] < 2e-3

@@ -1,9 +1,10 @@
 """The AdResS solver program: a tetrahedral liquid, atomistic in a slab, coarse-grained outside.
 
 Phases: [0, t_equil) Langevin equilibration (whatever the production thermostat); then, if
-tf_iterations > 0, that many thermodynamic-force iterations of tf_time each with the production
-thermostat (not counted in t), each measuring the folded centre-of-mass density and updating
-F_th; then the production [t_equil, t_end) with the configured thermostat ("none": NVE, the
+tf_iterations > 0, that many thermodynamic-force iterations of tf_time each, with the Langevin
+thermostat whatever the production's (an update of F_th changes the Hamiltonian; NVE would carry
+the change as heat into the next iteration), not counted in t, each measuring the folded
+centre-of-mass density and updating F_th; then the production [t_equil, t_end) with the configured thermostat ("none": NVE, the
 H-AdResS Hamiltonian is conserved), sampling the density and temperature profiles along x.
 
 Metrics: density_deviation = max over bins of |rho - rho0| / rho0 (bins of bin_width along x,
@@ -76,7 +77,8 @@ def run(ctx) -> dict:
             def sample(s):
                 if s.step_count % p.sample_every == 0:
                     acc.append(system.offset().copy())
-            it.run(n_tf, langevin, sample)
+                ctx.progress(t_equil, s.step_count)
+            it.run(n_tf, True, sample)
             sc, dens = folded_density(np.concatenate(acc), 0.5 * p.box[0], 0.5 * p.bin_width, area)
             dens /= len(acc)
             change = system.thermoforce.update((sc, dens), p.tf_prefactor, p.tf_smooth)
