@@ -119,7 +119,7 @@ class AdresSystem:
             return 0.0
         s = self.atoms
         xa = self.x[rows]
-        s.set_particles(xa - self.box * np.floor(xa / self.box), np.zeros_like(xa), rows, np.zeros(len(rows), np.int32))
+        s.p.set_local(xa - self.box * np.floor(xa / self.box), 0.0, rows, 0)     # one rank owns all
         s.refresh(0.0)
         p = s.p
         acc = s.pair(kernels.atom_loop, (p.id, self.mol_of_atom, self.w, self.v_md), self.atom_par)
@@ -132,7 +132,7 @@ class AdresSystem:
         if len(rows) == 0:
             return 0.0
         s = self.beads
-        s.set_particles(self.com_wrapped[rows], np.zeros((len(rows), 3)), rows, np.zeros(len(rows), np.int32))
+        s.p.set_local(self.com_wrapped[rows], 0.0, rows, 0)
         s.refresh(0.0)
         p = s.p
         acc = s.pair(kernels.bead_loop, (p.id, self.w, self.v_cg), self.bead_par)
