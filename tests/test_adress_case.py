@@ -23,7 +23,8 @@ def test_hadress_nve_tiny(tmp_path):
     assert m["kT"] == pytest.approx(1.0, rel=0.1)
     assert 0 < m["atom_fraction"] < 1               # the CG region does no atomistic work
     prof = np.loadtxt(tmp_path / "adress" / "profiles.txt")
-    assert prof.shape == (10, 4)
+    assert prof.shape == (10, 5)
+    assert 0 < m["density_err"] < 0.5
     assert m["density_deviation"] == pytest.approx(np.abs(prof[:, 2] - 1).max())
     assert (tmp_path / "adress" / "profiles.png").is_file()
 

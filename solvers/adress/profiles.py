@@ -16,13 +16,16 @@ class SlabProfiles:
         self.ke2 = np.zeros(self.bins)      # sum of m v^2 of atoms
         self.atoms = np.zeros(self.bins)
         self.samples = 0
+        self.history = []                   # per-sample bin counts (block errors of the density)
 
     def _bin(self, x):
         xw = x - self.length * np.floor(x / self.length)
         return np.minimum((xw / self.length * self.bins).astype(int), self.bins - 1)
 
     def add(self, com_x, atom_x, mass, v) -> None:
-        self.count += np.bincount(self._bin(com_x), minlength=self.bins)
+        counts = np.bincount(self._bin(com_x), minlength=self.bins)
+        self.count += counts
+        self.history.append(counts)
         b = self._bin(atom_x)
         self.ke2 += np.bincount(b, weights=mass * (v ** 2).sum(1), minlength=self.bins)
         self.atoms += np.bincount(b, minlength=self.bins)
@@ -34,6 +37,16 @@ class SlabProfiles:
 
     def density(self):
         return self.count / (self.samples * self.volume)
+
+    def density_err(self, blocks: int = 10):
+        """Standard error of every bin's density from `blocks` block means (NaN with < 2 samples)."""
+        if self.samples < 2:
+            return np.full(self.bins, np.nan)
+        h = np.asarray(self.history, float) / self.volume
+        nb = min(blocks, len(h))
+        m = len(h) // nb
+        means = h[: m * nb].reshape(nb, m, self.bins).mean(1)
+        return means.std(0, ddof=1) / np.sqrt(nb)
 
     def kT(self):
         """Per-bin kT = sum m v^2 / (3 N) of the atoms (the total momentum is zero)."""

@@ -8,7 +8,8 @@ centre-of-mass density and updating F_th; then the production [t_equil, t_end) w
 H-AdResS Hamiltonian is conserved), sampling the density and temperature profiles along x.
 
 Metrics: density_deviation = max over bins of |rho - rho0| / rho0 (bins of bin_width along x,
-rho0 = N / V); kT_deviation = max over bins of |kT - <kT>| / <kT> (atoms binned by x);
+rho0 = N / V); density_err = the median over bins of the density's standard error / rho0 (10
+blocks); kT_deviation = max over bins of |kT - <kT>| / <kT> (atoms binned by x);
 at_density_excess = mean rho / rho0 - 1 over the bins inside the atomistic slab; energy_drift
 (NVE) = |dE/dt| per atom per 1000 steps from a linear fit; atom_fraction = mean share of the atoms
 that took part in atomistic pairs (the cost of the atomistic work against full MD).
@@ -107,6 +108,7 @@ def run(ctx) -> dict:
     slope = np.polyfit(e[:, 0] * p.dt, e[:, 1] / n_atoms, 1)[0] if len(e) > 2 else float("nan")
     metrics = {
         "density_deviation": float(np.abs(rho / rho0 - 1.0).max()),
+        "density_err": float(np.median(prof.density_err()) / rho0),
         "kT_deviation": float(np.abs(kT / kT_mean - 1.0).max()),
         "kT": kT_mean,
         "at_density_excess": float(rho[at_bins].mean() / rho0 - 1.0) if at_bins.any() else float("nan"),
@@ -122,8 +124,8 @@ def run(ctx) -> dict:
 
 def _write(out, prof, rho0, kT_mean, tf, p, tf_log) -> None:
     rho, kT = prof.density(), prof.kT()
-    np.savetxt(out / "profiles.txt", np.column_stack([prof.centres, rho, rho / rho0, kT]),
-               header=f"x rho rho/rho0 kT   (rho0 = {rho0:.6g}, <kT> = {kT_mean:.6g}, samples {prof.samples})")
+    np.savetxt(out / "profiles.txt", np.column_stack([prof.centres, rho, rho / rho0, kT, prof.density_err()]),
+               header=f"x rho rho/rho0 kT rho_err   (rho0 = {rho0:.6g}, <kT> = {kT_mean:.6g}, samples {prof.samples})")
     if tf is not None:
         np.savetxt(out / "thermoforce.txt", np.column_stack([tf.s, tf.f, tf.phi]),
                    header="s=|x-xc| F_th Phi   iterations: " + "; ".join(f"{k + 1}: dev {d:.4f} dF {c:.3g}"
