@@ -36,6 +36,10 @@ dim = 1
 from = "left"
 spatial = { kind = "exact" }
 temporal = { kind = "exact" }
+[interfaces.split.fields.u_right]
+from = "right"
+spatial = { kind = "exact" }
+temporal = { kind = "exact" }
 """
 
 

@@ -54,11 +54,12 @@ def test_walls_from_an_interface_equal_the_built_in_lid(tmp_path):
     raw = {"run": {"t_end": 0.5, "dt_comm": 0.05, "timeout": 20.0},
            "domains": {"cavity": {"solver": "fdm", "params": {"problem": "cavity", "cavity": {
                "n": 16, "lid": 0.0, "coupled": ["top"], "dt": 0.025}}},
-               "peer": {"solver": "fdm"}},
+               "peer": {"solver": "peer.py"}},      # the scripted peer below, a third-party program
            "interfaces": {"lid": {"domains": ["cavity", "peer"], "dim": 2, "fields": {
                "wall_top": {"from": "peer", "spatial": {"kind": "nearest", "r": 1e-6}, "temporal": {"kind": "exact"}},
                "velocity": {"from": "cavity", "spatial": {"kind": "exact"}, "temporal": {"kind": "exact"}}}}}}
-    case = from_dict(raw, "lid", "l.toml")
+    (tmp_path / "peer.py").write_text("# stands for the scripted peer of the test\n")
+    case = from_dict(raw, "lid", "l.toml", case_dir=tmp_path)
     grid = MACGrid(16, 1.0, 0.01, 0.025)
     npts, tpts = grid.wall_points("top")
     pts = np.r_[npts, tpts]

@@ -72,11 +72,12 @@ def test_wall_velocity_from_a_peer(tmp_path):
     """A scripted peer moves the top wall (u_top = 1 from t = 0): the result is start-up Couette."""
     raw = {"run": {"t_end": 0.05, "dt_comm": 0.01, "timeout": 20.0},
            "domains": {"channel": {"solver": "spectral", "params": {"n": 24, "u_top": 0.0}},
-                       "plate": {"solver": "spectral"}},
+                       "plate": {"solver": "plate.py"}},      # the scripted peer below, a third-party program
            "interfaces": {"wall": {"domains": ["channel", "plate"], "dim": 1, "fields": {
                "u_top": {"from": "plate", "spatial": {"kind": "nearest", "r": 1e-6}, "temporal": {"kind": "exact"}},
                "u": {"from": "channel", "spatial": {"kind": "exact"}, "temporal": {"kind": "exact"}}}}}}
-    case = from_dict(raw, "wall", "w.toml")
+    (tmp_path / "plate.py").write_text("# stands for the scripted peer of the test\n")
+    case = from_dict(raw, "wall", "w.toml", case_dir=tmp_path)
     hub = Hub()
     seen = {}
 

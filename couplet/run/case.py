@@ -27,6 +27,7 @@ from typing import Any
 import couplet.solvers
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.params import Where, as_dict, check_keys, did_you_mean, parse, require
+from couplet.solvers.common.ports import check_case
 from couplet.solvers.common.resolved import FORMAT, InterfaceConfig, RunConfig, parse_interface
 
 REPO_CASES = Path(__file__).resolve().parents[2] / "cases"
@@ -209,6 +210,7 @@ def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = Non
     tables = {k: raw[k] for k in CASE_TABLES if k in raw}
     case = Case(name, file, run, domains, interfaces, metrics, raw, case_dir, tables, list(overrides or []))
     _check_holds_for(case, top)
+    check_case(case, solver_configs(case))    # fields against the solvers' ports, then their check hooks
     return case
 
 
@@ -267,6 +269,12 @@ def _takes_table(module: str, key: str) -> bool:
         return False
     hint = typing.get_type_hints(cls)[key]
     return dataclasses.is_dataclass(hint) or typing.get_origin(hint) is dict or hint is dict
+
+
+def solver_configs(case: Case) -> dict:
+    """Domain name -> its solver's config module (ports, check), or None for a third-party program."""
+    return {name: None if isinstance(dom.params, dict) else importlib.import_module(f"{dom.module}.config")
+            for name, dom in case.domains.items()}
 
 
 def solver_params_class(module: str):

@@ -61,7 +61,8 @@ class Context:
 
     def split_fields(self) -> tuple[list, dict]:
         """The interface fields this domain pushes, as [(uniface, field)], and those it fetches,
-        as {field: (uniface, FieldConfig)}, over all its interfaces."""
+        as {field: (uniface, FieldConfig)}, over all its interfaces (checked against the solver's
+        ports at load; new code finds its fields with couplet.solvers.common.ports.wire)."""
         sends, receives = [], {}
         for name, uniface in self.unifaces.items():
             for field_name, cfg in self.fields(name).items():

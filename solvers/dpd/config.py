@@ -181,3 +181,36 @@ class Params:
     @property
     def periodic(self) -> tuple[bool, bool, bool]:
         return (True, not self.walls, True)
+
+
+def ports(params: Params) -> list:
+    """The hybrid mode (solvers/dpd/hybrid.py) sends cell means of v_x and receives the continuum's
+    velocity (and stress); otherwise no interface: any field is refused at load."""
+    from couplet.solvers.common.ports import Port
+
+    if not params.hybrid:
+        return []
+    return [Port("u_particle", "send", "cell means of v_x over each dt_comm: [mean, standard error, samples]",
+                 components=3),
+            Port("u_continuum", "receive", "the continuum's velocity at the constrained layer's edges", required=True),
+            Port("tau_continuum", "receive", "the continuum's shear stress at the truncation line (stress constraints)")]
+
+
+def schedule(p: Params, run, file: str, dt_key: str = "domains.DOMAIN.params.dt"):
+    """dt kept; t_end rounded to the nearest step (at least one)."""
+    from couplet.solvers.common.schedule import Schedule
+
+    return Schedule.make(run.t_end, p.dt, None, fit="nearest", where=file, dt_key=dt_key)
+
+
+def check(case, domain: str) -> None:
+    """At load: at least one step, and the Shardlow splitting only where it runs (one rank, no shear)."""
+    from couplet.interface.errors import ConfigError
+
+    dom = case.domains[domain]
+    p = dom.params
+    schedule(p, case.run, case.file, f"domains.{domain}.params.dt")
+    if p.integrator == "shardlow" and (dom.ranks > 1 or p.shear_rate is not None):
+        raise ConfigError(f"{case.file}: domains.{domain}.params.integrator: 'shardlow' sweeps the pairs in sequence"
+                          f" and runs on one rank without Lees-Edwards images (got {dom.ranks} ranks, shear_rate"
+                          f" {p.shear_rate}); use integrator = 'vv' or ranks = 1")

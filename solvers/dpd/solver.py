@@ -22,11 +22,11 @@ import logging
 import time
 from pathlib import Path
 
-from couplet.interface.errors import ConfigError
 from couplet.solvers.common.output import SnapshotWriter, save_checkpoint
 from couplet.solvers.particles.health import TemperatureBand, check_motion
 
 from . import measure
+from .config import schedule
 from .simulation import DPDSimulation
 
 
@@ -43,10 +43,9 @@ def run_dpd(params, run, out, comm=None, log=None, ctx=None) -> dict:
     log = log or logging.getLogger("couplet.dpd")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    n_steps = int(round(run.t_end / P.dt))
+    where = ctx.case.file if ctx is not None else "<run>"
+    n_steps = schedule(P, run, where).steps
     n_equil = int(round(run.t_equil / P.dt))
-    if n_steps < 1:
-        raise ConfigError(f"run.t_end: {run.t_end} is shorter than one step dt = {P.dt}")
     if n_equil >= n_steps:     # an equilibration-only run (e.g. to write a checkpoint): no measurements
         log.warning("dpd: run.t_equil = %g >= run.t_end = %g: nothing is measured", run.t_equil, run.t_end)
     t0 = time.perf_counter()

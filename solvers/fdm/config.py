@@ -147,3 +147,100 @@ class Params:
     @property
     def dx(self) -> float:
         return (self.x[1] - self.x[0]) / self.nx
+
+
+def ports(params: Params) -> list:
+    """What each problem sends and receives (the sides that take a peer's values follow the params)."""
+    from couplet.solvers.common.ports import Port
+
+    if params.problem == "channel":
+        if params.channel.bottom == "particles":     # the continuum part of a hybrid case (particle_channel.py)
+            return [Port("u_continuum", "send", "u at the grid points (the particle region's constraint data)"),
+                    Port("tau_continuum", "send", "shear stress density nu du/dy at the grid points"),
+                    Port("u_particle", "receive", "the particle program's cell means of v_x: [mean, standard"
+                         " error, samples] per cell", components=3, required=True)]
+        from couplet.solvers.common.channel import channel_ports
+
+        return channel_ports()
+    if params.problem == "cavity":
+        c = params.cavity
+        return [Port("velocity", "send", "(u, v) at the cell centres", components=2)] + [
+            Port(f"wall_{side}", "receive", f"(u, v) on the {side} wall at its normal- then tangential-value"
+                 " points (MACGrid.wall_points), each exchange", components=2, required=True)
+            for side in c.coupled]
+    if params.problem == "heat2d":
+        sides = params.heat2d.interface
+        what = "u at the interior nodes"
+        recv = "u of the peer's interior nodes; feeds the interface side its points cover"
+    else:
+        sides = [s for s, bc in (("left", params.left_bc), ("right", params.right_bc)) if bc == "interface"]
+        what = "u at the interior nodes"
+        recv = "u of the peer's interior nodes; feeds the interface side (bc = 'interface') its points cover"
+    out = [Port("u*", "send", what)]
+    if sides:
+        out.append(Port("u*", "receive", f"{recv} (sides {list(sides)})", required=True))
+    return out
+
+
+def heat1d_schedule(p: Params, run, file: str, dt_key: str):
+    """dt = params.dt, else cfl dx^2 / D, shrunk so that dt_comm (else t_end) is whole steps."""
+    from couplet.solvers.common.schedule import Schedule
+
+    dt = p.dt if p.dt is not None else p.cfl * p.dx**2 / p.D
+    return Schedule.make(run.t_end, dt, run.dt_comm, fit="window", where=file, dt_key=dt_key)
+
+
+def heat2d_schedule(h: Params, run, file: str, dt_key: str):
+    """dt = cfl / (D (1/dx^2 + 1/dy^2)) of the heat2d table, shrunk to divide t_end (no dt_comm)."""
+    from couplet.solvers.common.schedule import Schedule
+
+    h = h.heat2d if isinstance(h, Params) else h
+    dx, dy = (h.x[1] - h.x[0]) / h.nx, (h.y[1] - h.y[0]) / h.ny
+    return Schedule.make(run.t_end, h.cfl / (h.D * (1 / dx**2 + 1 / dy**2)), None, fit="end",
+                         where=file, dt_key=dt_key)
+
+
+def channel_schedule(c: ChannelParams, run, file: str, dt_key: str):
+    """dt = channel.dt, else 0.4 h^2 / nu (explicit) or run.dt_comm or t_end / 100; shrunk to divide
+    dt_comm when there is one, else it must divide t_end."""
+    from couplet.solvers.common.schedule import Schedule
+
+    dt = c.dt or (0.4 * (c.L / c.ny) ** 2 / c.nu if c.scheme == "explicit" else (run.dt_comm or run.t_end / 100))
+    return Schedule.make(run.t_end, dt, run.dt_comm, fit="window" if run.dt_comm is not None else "given",
+                         where=file, dt_key=dt_key)
+
+
+def cavity_schedule(c: CavityParams, run, file: str, dt_key: str):
+    """dt = cavity.dt, else min(cfl h / U, nu / U^2); shrunk to divide dt_comm when there is one,
+    else the run ends at the first step at or after t_end."""
+    from couplet.solvers.common.schedule import Schedule
+
+    U = max(abs(c.lid), 1.0)
+    dt = c.dt or min(c.cfl * (c.L / c.n) / U, c.nu / U**2)
+    return Schedule.make(run.t_end, dt, run.dt_comm, fit="window" if run.dt_comm is not None else "at_least",
+                         where=file, dt_key=dt_key)
+
+
+def check(case, domain: str) -> None:
+    """What the program would refuse after launch, at load: rank counts, schedules, dims (an explicit dt
+    above the stability limit is refused by the Params themselves)."""
+    from couplet.interface.errors import ConfigError
+
+    dom = case.domains[domain]
+    p, where = dom.params, f"{case.file}: domains.{domain}"
+    if p.problem in ("heat1d", "heat2d") and dom.ranks != 1:
+        raise ConfigError(f"{where}.ranks: the {p.problem} FDM solver runs on 1 rank, got {dom.ranks}")
+    if p.problem == "heat1d":
+        heat1d_schedule(p, case.run, case.file, f"domains.{domain}.params.dt")
+    elif p.problem == "heat2d":
+        if case.run.dt_comm is not None:
+            raise ConfigError(f"{case.file}: run.dt_comm: heat2d exchanges every step; remove run.dt_comm")
+        heat2d_schedule(p, case.run, case.file, f"domains.{domain}.params.heat2d.cfl")
+    elif p.problem == "channel":
+        if p.channel.bottom != "particles":    # particle_channel.py keeps its own schedule
+            channel_schedule(p.channel, case.run, case.file, f"domains.{domain}.params.channel.dt")
+    else:
+        cavity_schedule(p.cavity, case.run, case.file, f"domains.{domain}.params.cavity.dt")
+        for name, iface in case.interfaces.items():
+            if domain in iface.domains and iface.dim != 2:
+                raise ConfigError(f"{case.file}: interfaces.{name}.dim: the cavity couples in 2D, got {iface.dim}")

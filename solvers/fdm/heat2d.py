@@ -14,6 +14,9 @@ import scipy.sparse.linalg as spla
 
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.output import write_fields
+from couplet.solvers.common.ports import wire
+
+from .config import heat2d_schedule, ports
 
 
 class Heat2D:
@@ -79,14 +82,9 @@ def run_heat2d(ctx) -> dict:
     values lag one step (explicit coupling of implicit sub-steps)."""
     p = ctx.params.heat2d
     where = f"{ctx.case.file}: domains.{ctx.domain}.params.heat2d"
-    if ctx.size != 1:
-        raise ConfigError(f"{where}: the 2D FDM solver runs on 1 rank, got {ctx.size}")
-    if ctx.run.dt_comm is not None:
-        raise ConfigError(f"{ctx.case.file}: run.dt_comm: heat2d exchanges every step; remove run.dt_comm")
     dx, dy = (p.x[1] - p.x[0]) / p.nx, (p.y[1] - p.y[0]) / p.ny
-    dt = p.cfl / (p.D * (1 / dx**2 + 1 / dy**2))
-    steps = math.ceil(ctx.run.t_end / dt - 1e-9)
-    dt = ctx.run.t_end / steps
+    sched = heat2d_schedule(p, ctx.run, ctx.case.file, f"domains.{ctx.domain}.params.heat2d.cfl")  # checked at load
+    dt, steps = sched.dt, sched.steps
     solver = Heat2D(p.x, p.y, p.nx, p.ny, p.D, dt, p.scheme)
     u = analytic(solver.x, solver.y, 0.0, p.D, p.Lx, p.Ly)
     for side in set(_OUTER) - set(p.interface):
@@ -94,7 +92,9 @@ def run_heat2d(ctx) -> dict:
     X, Y = np.meshgrid(solver.x, solver.y, indexing="ij")
     interior = np.c_[X[1:-1, 1:-1].ravel(), Y[1:-1, 1:-1].ravel()]
     edge_points = {s: np.c_[X[_EDGES[s]].ravel(), Y[_EDGES[s]].ravel()] for s in p.interface}
-    sends, receives = ctx.split_fields()
+    wired = wire(ctx, ports(ctx.params))["u*"]
+    sends = [(w.uniface, w.field) for w in wired if w.port.direction == "send"]
+    receives = {w.field: (w.uniface, w.config) for w in wired if w.port.direction == "receive"}
 
     def exchange(t):
         for uniface, name in sends:

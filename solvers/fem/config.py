@@ -155,3 +155,115 @@ class Params:
             out = {k: (self.exact if v == "exact" else v) for k, v in out.items()}
             out = {k: v for k, v in out.items() if v is not None}
         return out
+
+
+OTHER_SIDE = {"left": "right", "right": "left"}
+ROLE_FIELDS = {"schwarz": (("u_", "values on the other side's artificial boundary"),
+                           ("s_", "part of the single-domain residual on the other side's artificial boundary")),
+               "robin": (("robin_", "Robin datum for the other side, on the interface"),
+                         ("trace_", "u on the interface (for the convergence measure)"),
+                         ("flux_", "consistent outward flux du/dn on the interface"))}
+
+
+def ports(params: Params) -> list:
+    """The fields of the coupling role: none alone; Schwarz u_/s_<side>, Robin robin_/trace_/flux_<side>
+    (each side sends its own and receives the peer's); Dirichlet-Neumann heat_flux and temperature."""
+    from couplet.solvers.common.ports import Port
+
+    c = params.coupling
+    if c.role in ROLE_FIELDS:
+        mine, peer = c.side, OTHER_SIDE[c.side]
+        return ([Port(f"{pre}{mine}", "send", f"this ({mine}) side's {what}", required=True)
+                 for pre, what in ROLE_FIELDS[c.role]]
+                + [Port(f"{pre}{peer}", "receive", f"the {peer} side's {what}", required=True)
+                   for pre, what in ROLE_FIELDS[c.role]])
+    flux = "outward heat flux kappa du/dn of the Dirichlet side on the interface (its trace points)"
+    temp = "interface temperature of the Neumann side (its trace points)"
+    if c.role == "dirichlet":
+        return [Port("heat_flux", "send", flux, required=True), Port("temperature", "receive", temp, required=True)]
+    if c.role == "neumann":
+        return [Port("temperature", "send", temp, required=True), Port("heat_flux", "receive", flux, required=True)]
+    return []
+
+
+def coupling_interface(file: str, domain: str, params: Params, interfaces) -> str:
+    """The interface a coupled FEM domain couples through (of its `interfaces`): coupling.interface,
+    else its only one."""
+    from couplet.interface.errors import ConfigError
+
+    where = f"{file}: domains.{domain}.params.coupling.interface"
+    mine = sorted(interfaces)
+    name = params.coupling.interface
+    if name is None:
+        if len(mine) != 1:
+            raise ConfigError(f"{where}: this domain has interfaces {mine}; name the one to couple through")
+        return mine[0]
+    if name not in mine:
+        raise ConfigError(f"{where}: {name!r} is not an interface of this domain; it has {mine}")
+    return name
+
+
+def check(case, domain: str) -> None:
+    """At load, what the program would refuse: ranks, the coupling interface, a peer that is not a FEM
+    domain of a matching role or disagrees on the shared settings, the Dirichlet-Neumann window."""
+    from couplet.solvers.common.params import as_dict
+    from couplet.interface.errors import ConfigError
+
+    dom = case.domains[domain]
+    mine, where = dom.params, f"{case.file}: domains.{domain}"
+    if dom.ranks != 1:
+        raise ConfigError(f"{where}.ranks: the FEM solver runs on 1 rank, got {dom.ranks}")
+    if mine.coupling.role == "none":
+        return
+    iface = case.interfaces[coupling_interface(case.file, domain, mine, case.interfaces_of(domain))]
+    peer = next(d for d in iface.domains if d != domain)
+    theirs = case.domains[peer].params
+    if not isinstance(theirs, Params):
+        raise ConfigError(f"{where}: the peer domain {peer!r} is not a FEM domain")
+    roles = {mine.coupling.role, theirs.coupling.role}
+    if roles not in ({"dirichlet", "neumann"}, {"schwarz"}, {"robin"}):
+        raise ConfigError(f"{where}.params.coupling.role: {mine.coupling.role!r} cannot couple with peer"
+                          f" {peer!r} of role {theirs.coupling.role!r}")
+    if mine.coupling.role in ("schwarz", "robin") and mine.coupling.side == theirs.coupling.side:
+        raise ConfigError(f"{where}.params.coupling.side: both {domain!r} and {peer!r} are the"
+                          f" {mine.coupling.side!r} side")
+    shared = ["problem", "coupling.tolerance", "coupling.max_iterations", "coupling.acceleration"]
+    if mine.coupling.role in ("schwarz", "robin"):
+        shared += ["order", "kappa", "mesh", "boundary", "source", "exact", "coupling.method", "coupling.split",
+                   "coupling.overlap", "coupling.gamma1", "coupling.gamma2"]
+    for key in shared:
+        a, b = as_dict(_get(mine, key)), as_dict(_get(theirs, key))
+        if a != b:
+            raise ConfigError(f"{where}.params.{key}: {a!r} differs from domain {peer!r}'s {b!r};"
+                              " both sides of the coupling need the same value")
+    if mine.coupling.role in ("dirichlet", "neumann"):
+        dn_schedule(mine, case.run, case.file, f"domains.{domain}.params.time.dt")
+
+
+def dn_schedule(p: Params, run, file: str, dt_key: str):
+    """Dirichlet-Neumann: one implicit Euler step per coupling window run.dt_comm, which divides t_end."""
+    from couplet.interface.errors import ConfigError
+    from couplet.solvers.common.schedule import Schedule
+
+    window = run.dt_comm
+    if window is None:
+        raise ConfigError(f"{file}: run.dt_comm: the partitioned heat case needs the coupling window")
+    dt = p.time.dt or window
+    if abs(dt - window) > 1e-12 * window:
+        raise ConfigError(f"{file}: {dt_key} = {dt:g}: one implicit Euler step per coupling window,"
+                          f" so dt must equal run.dt_comm = {window:g}")
+    return Schedule.make(run.t_end, window, window, fit="given", where=file, dt_key=dt_key)
+
+
+def single_schedule(p: Params, run, file: str, dt_key: str):
+    """A single heat domain: dt = time.dt, else run.dt_comm, else t_end / 10, shrunk to divide t_end."""
+    from couplet.solvers.common.schedule import Schedule
+
+    return Schedule.make(run.t_end, p.time.dt or run.dt_comm or run.t_end / 10, None, fit="end",
+                         where=file, dt_key=dt_key)
+
+
+def _get(obj, dotted: str):
+    for part in dotted.split("."):
+        obj = getattr(obj, part)
+    return obj

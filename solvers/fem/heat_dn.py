@@ -21,10 +21,9 @@ import math
 
 import numpy as np
 
-from couplet.interface.errors import ConfigError
-
 from couplet.interface.algorithms import Checkpoint, ConvergenceMonitor, relative_residual
 
+from .config import dn_schedule
 from .exchange import Exchange
 from .expr import Expression
 from .mesh import rectangle
@@ -78,30 +77,11 @@ def make_accelerator(c):
     return ALGORITHMS[c.acceleration](**kwargs)
 
 
-def _windows(ctx, p, where) -> tuple[float, int]:
-    t_end, window = ctx.run.t_end, ctx.run.dt_comm
-    if window is None:
-        raise ConfigError(f"{ctx.case.file}: run.dt_comm: the partitioned heat case needs the coupling window")
-    dt = p.time.dt or window
-    if abs(dt - window) > 1e-12 * window:
-        raise ConfigError(f"{where}.params.time.dt = {dt:g}: one implicit Euler step per coupling window,"
-                          f" so dt must equal run.dt_comm = {window:g}")
-    n = round(t_end / window)
-    if abs(n * window - t_end) > 1e-9 * t_end:
-        raise ConfigError(f"{ctx.case.file}: run.dt_comm = {window:g} must divide run.t_end = {t_end:g}")
-    return window, n
-
-
 def run_participant(ctx, link: Exchange, where: str) -> dict:
     p = ctx.params
-    dt, windows = _windows(ctx, p, where)
-    part = Participant(p, dt)
-    for name, frm in (("heat_flux", "dirichlet"), ("temperature", "neumann")):
-        cfg = link.fields.get(name)
-        src = ctx.peer_params(cfg.source).coupling.role if cfg is not None else None
-        if src != frm:
-            raise ConfigError(f"{ctx.case.file}: interfaces.{link.uniface.name}.fields.{name}: the field must"
-                              f" exist and come from the {frm} participant")
+    sched = dn_schedule(p, ctx.run, ctx.case.file, f"domains.{ctx.domain}.params.time.dt")   # checked at load
+    windows = sched.steps
+    part = Participant(p, sched.dt)   # the fields heat_flux and temperature: required ports (config.ports)
     ctx.started()
     if p.coupling.role == "dirichlet":
         return _dirichlet(ctx, link, part, windows)

@@ -6,15 +6,14 @@ role "dirichlet" / "neumann": one participant of the partitioned heat equation (
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from couplet.solvers.common.params import as_dict
 from couplet.interface.errors import ConfigError
+from couplet.solvers.common.ports import wire
 
 from couplet.interface.algorithms import ConvergenceMonitor
 
+from .config import coupling_interface, ports, single_schedule
 from .exchange import Exchange
 from .expr import Expression
 from .mesh import rectangle
@@ -22,68 +21,22 @@ from .problem import BC, Discretization, ScalarFEM, ThetaStepper, solve_steady
 
 
 def run(ctx) -> dict:
+    """Ranks, the coupling interface, the peer's role and shared settings are checked at load
+    (config.check)."""
     p = ctx.params
     where = f"{ctx.case.file}: domains.{ctx.domain}"
-    if ctx.size != 1:
-        raise ConfigError(f"{where}.ranks: the FEM solver runs on 1 rank, got {ctx.size}")
     role = p.coupling.role
     if role == "none":
         return run_single(ctx)
-    uniface, fields = _interface(ctx, where)
-    peer = _peer(ctx, uniface, where)
-    _check_agree(ctx, peer, where)
+    name = coupling_interface(ctx.case.file, ctx.domain, p, list(ctx.unifaces))
+    uniface = ctx.unifaces[name]
+    link = Exchange(uniface, {w.field: w.config for ws in wire(ctx, ports(p)).values() for w in ws
+                          if w.uniface is uniface})
     if role in ("schwarz", "robin"):
-        return run_split(ctx, Exchange(uniface, fields), peer, where)
+        return run_split(ctx, link, uniface.peer_domain, where)
     from .heat_dn import run_participant
 
-    return run_participant(ctx, Exchange(uniface, fields), where)
-
-
-def _interface(ctx, where):
-    name = ctx.params.coupling.interface
-    if name is None:
-        if len(ctx.unifaces) != 1:
-            raise ConfigError(f"{where}.params.coupling.interface: this domain has interfaces"
-                              f" {sorted(ctx.unifaces)}; name the one to couple through")
-        name = next(iter(ctx.unifaces))
-    if name not in ctx.unifaces:
-        raise ConfigError(f"{where}.params.coupling.interface: {name!r} is not an interface of this domain;"
-                          f" it has {sorted(ctx.unifaces)}")
-    return ctx.unifaces[name], ctx.fields(name)
-
-
-def _peer(ctx, uniface, where) -> str:
-    return uniface.peer_domain
-
-
-def _check_agree(ctx, peer: str, where: str) -> None:
-    """Both programs of a coupled pair must agree on the shared settings."""
-    mine, theirs = ctx.params, ctx.peer_params(peer)
-    if theirs is None:
-        raise ConfigError(f"{where}: the peer domain {peer!r} is not a FEM domain")
-    shared = ["problem", "coupling.tolerance", "coupling.max_iterations", "coupling.acceleration"]
-    if mine.coupling.role in ("schwarz", "robin"):
-        shared += ["order", "kappa", "mesh", "boundary", "source", "exact", "coupling.method", "coupling.split",
-                   "coupling.overlap", "coupling.gamma1", "coupling.gamma2"]
-    roles = {mine.coupling.role, theirs.coupling.role}
-    ok_roles = roles in ({"dirichlet", "neumann"}, {"schwarz"}, {"robin"})
-    if not ok_roles:
-        raise ConfigError(f"{where}.params.coupling.role: {mine.coupling.role!r} cannot couple with peer"
-                          f" {peer!r} of role {theirs.coupling.role!r}")
-    if mine.coupling.role in ("schwarz", "robin") and mine.coupling.side == theirs.coupling.side:
-        raise ConfigError(f"{where}.params.coupling.side: both {ctx.domain!r} and {peer!r} are the"
-                          f" {mine.coupling.side!r} side")
-    for key in shared:
-        a, b = as_dict(_get(mine, key)), as_dict(_get(theirs, key))
-        if a != b:
-            raise ConfigError(f"{where}.params.{key}: {a!r} differs from domain {peer!r}'s {b!r};"
-                              " both sides of the coupling need the same value")
-
-
-def _get(obj, dotted: str):
-    for part in dotted.split("."):
-        obj = getattr(obj, part)
-    return obj
+    return run_participant(ctx, link, where)
 
 
 def _exprs(p):
@@ -110,13 +63,6 @@ def _grad_exact(ex_text: str, constants, dim: int):
     return grad
 
 
-def time_grid(ctx, dt: float | None) -> tuple[float, int]:
-    t_end = ctx.run.t_end
-    dt = dt or ctx.run.dt_comm or t_end / 10
-    n = max(1, math.ceil(t_end / dt - 1e-9))
-    return t_end / n, n
-
-
 def run_single(ctx) -> dict:
     p = ctx.params
     m = p.mesh
@@ -129,7 +75,8 @@ def run_single(ctx) -> dict:
         u, _ = solve_steady(disc)
         steps = 1
     else:
-        dt, steps = time_grid(ctx, p.time.dt)
+        sched = single_schedule(p, ctx.run, ctx.case.file, f"domains.{ctx.domain}.params.time.dt")
+        dt, steps = sched.dt, sched.steps
         stepper = ThetaStepper(disc, dt, 1.0 if p.time.scheme == "euler" else 0.5)
         u = fem.interpolate(ex["initial"], 0.0)
         for n in range(steps):

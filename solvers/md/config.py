@@ -112,3 +112,23 @@ class Params:
         if self.chain_length:
             return self.n_chains * self.chain_length
         return int(round(self.rho * self.volume))
+
+
+def ports(params: Params) -> list:
+    """The MD program couples through no interface (yet): any interface field is refused at load."""
+    return []
+
+
+def production(p: Params, run, file: str, dt_key: str):
+    """The production part of the run, t_equil to t_end: dt kept, rounded to the nearest step."""
+    from couplet.interface.errors import ConfigError
+    from couplet.solvers.common.schedule import Schedule
+
+    if run.t_end <= run.t_equil:
+        raise ConfigError(f"{file}: run.t_end = {run.t_end} must exceed run.t_equil = {run.t_equil}"
+                          " (production runs from t_equil to t_end)")
+    return Schedule.make(run.t_end - run.t_equil, p.dt, None, fit="nearest", where=file, dt_key=dt_key)
+
+
+def check(case, domain: str) -> None:
+    production(case.domains[domain].params, case.run, case.file, f"domains.{domain}.params.dt")

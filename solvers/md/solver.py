@@ -16,24 +16,21 @@ import time
 
 import numpy as np
 
-from couplet.interface.errors import ConfigError
 from couplet.solvers.particles.analysis import RDF, Profiles, block_average
 from couplet.solvers.common.output import SnapshotWriter, write_fields
 from couplet.solvers.particles.health import TemperatureBand, check_motion
 
+from .config import production
 from .observables import ChainStats, drift_per_1000
 from .simulation import Simulation
 
 
 def run(ctx) -> dict:
     p = ctx.params
-    t_end, t_equil = ctx.run.t_end, ctx.run.t_equil
-    if t_end <= t_equil:
-        raise ConfigError(f"{ctx.case.file}: run.t_end = {t_end} must exceed run.t_equil = {t_equil}"
-                          " (production runs from t_equil to t_end)")
+    t_equil = ctx.run.t_equil
     dt = p.dt
     n_equil = int(round(t_equil / dt))
-    n_prod = int(round((t_end - t_equil) / dt))
+    n_prod = production(p, ctx.run, ctx.case.file, f"domains.{ctx.domain}.params.dt").steps   # checked at load
     sim = Simulation(p, ctx.run.seed, ctx.comm, ctx.log, ctx.run.timeout)
     md = sim.md
     ctx.log.info("%d particles in box %s on %d ranks (%s search, grid %s)", sim.n, list(p.box), md.size,

@@ -59,3 +59,16 @@ class ChebyshevChannel:
     def at(self, u: np.ndarray, y) -> np.ndarray:
         """The spectral interpolant of u at heights y."""
         return interpolate(u, self.y, y)
+
+    # the discretisation interface of couplet.solvers.common.channel
+    def wall_shear(self, u: np.ndarray) -> tuple[float, float]:
+        s = self.shear(u)
+        return float(s[0]), float(s[-1])
+
+    def at_point(self, u: np.ndarray, y: float) -> float:
+        return float(self.at(u, y)[0])
+
+    def max_error(self, u: np.ndarray, exact) -> float:
+        """max |u - exact| of the interpolant at 201 equispaced heights."""
+        yq = np.linspace(0.0, self.L, 201)
+        return float(np.max(np.abs(self.at(u, yq) - exact(yq))))

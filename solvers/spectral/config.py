@@ -30,3 +30,27 @@ class Params:
         require(self.dt is None or self.dt > 0, "dt", f"must be > 0, got {self.dt}")
         require(self.probe is None or 0 <= self.probe <= self.L, "probe",
                 f"must lie in [0, L = {self.L}], got {self.probe}")
+
+
+def ports(params: Params) -> list:
+    from couplet.solvers.common.channel import channel_ports
+
+    return channel_ports()
+
+
+def schedule(p: Params, run, file: str, dt_key: str):
+    """dt = params.dt, else run.dt_comm, else t_end / 10, shrunk to divide t_end."""
+    from couplet.solvers.common.schedule import Schedule
+
+    return Schedule.make(run.t_end, p.dt or run.dt_comm or run.t_end / 10, run.dt_comm, fit="end",
+                         where=file, dt_key=dt_key)
+
+
+def check(case, domain: str) -> None:
+    """What the program would refuse after launch: more than one rank, a schedule that does not fit."""
+    from couplet.interface.errors import ConfigError
+
+    dom = case.domains[domain]
+    if dom.ranks != 1:
+        raise ConfigError(f"{case.file}: domains.{domain}.ranks: the spectral solver runs on 1 rank, got {dom.ranks}")
+    schedule(dom.params, case.run, case.file, f"domains.{domain}.params.dt")

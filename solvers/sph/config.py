@@ -157,3 +157,88 @@ def dt_limits(h: float, c: float, nu: float, g) -> dict:
 def auto_dt(h: float, c: float, nu: float, g) -> float:
     return min(dt_limits(h, c, nu, g).values())
 
+
+
+def coupled(p: Params) -> bool:
+    """Whether the sub-domain has truncation lines (a region face inside the problem box, or a hole):
+    the same test as geometry.Region.coupled, on the parameters."""
+    if p.hole is not None:
+        return True
+    if not p.region:
+        return False
+    box = p.problem.box
+    tol = 1e-9 * max(box)
+    return any(r[0] > tol or r[1] < b - tol for r, b in zip(p.region, box))
+
+
+def ports(params: Params) -> list:
+    """A coupled sub-domain sends its free particles' velocity and density and receives the other
+    resolution's (names say which: state... both, v.../u... velocity, rho... density); a single
+    resolution has none."""
+    from couplet.solvers.common.ports import Port
+
+    if not coupled(params):
+        return []
+    d = params.problem.dim
+    out = []
+    for direction, whose in (("send", "this sub-domain's free particles"), ("receive", "the other resolution's free particles")):
+        out += [Port("state*", direction, f"velocity and mass density [v (dim), rho] of {whose}", components=d + 1),
+                Port("v*", direction, f"velocity of {whose}", components=d),
+                Port("u*", direction, f"velocity of {whose}", components=d),
+                Port("rho*", direction, f"mass density of {whose}")]
+    return out
+
+
+def schedule(p: Params, dt: float, run, file: str, dt_key: str):
+    """dt (given or automatic) kept: t_end and run.dt_comm must be whole numbers of steps."""
+    from couplet.solvers.common.schedule import Schedule
+
+    return Schedule.make(run.t_end, dt, run.dt_comm, fit="given", where=file, dt_key=dt_key, rtol=1e-6)
+
+
+def check(case, domain: str) -> None:
+    """At load: an interface exactly when the region is coupled, with the velocity (and, for the
+    density correction, the density) of the other resolution, run.dt_comm, no checkpoints when
+    coupled, and the schedule when dt is given."""
+    from couplet.interface.errors import ConfigError
+
+    p, where = case.domains[domain].params, f"{case.file}: domains.{domain}"
+    has_interface = bool(case.interfaces_of(domain))
+    if coupled(p) and not has_interface:
+        raise ConfigError(f"{where}.params.region: the region ends inside the problem box, so this domain"
+                          " needs an interface to the other resolution")
+    if has_interface and not coupled(p):
+        raise ConfigError(f"{where}: has an interface but its region does not end inside the problem box")
+    if p.dt is not None:
+        schedule(p, p.dt, case.run, case.file, f"domains.{domain}.params.dt")
+        if p.checkpoint_every is not None:
+            every = p.checkpoint_every / p.dt
+            if abs(every - round(every)) > 1e-6 * every or round(every) < 1:
+                raise ConfigError(f"{where}.params.checkpoint_every = {p.checkpoint_every:g} must be a whole number"
+                                  f" of steps dt = {p.dt:g}")
+    if not coupled(p):
+        return
+    if case.run.dt_comm is None:
+        raise ConfigError(f"{case.file}: run.dt_comm: a coupled SPH case needs the exchange interval")
+    for key in ("checkpoint_every", "restart"):
+        if getattr(p, key) is not None:
+            raise ConfigError(f"{where}.params.{key}: checkpoints are implemented for a single-resolution SPH"
+                              " domain (a coupled one also holds the other program's frames and its insertion"
+                              " accounts)")
+    received = [f for i in case.interfaces_of(domain).values() for f, cfg in i.fields.items() if cfg.source != domain]
+    senders = {kind: [f for f in received if f.startswith(pres)]
+               for kind, pres in (("velocity", ("state", "v", "u")), ("density", ("state", "rho")))}
+    for kind, fields in senders.items():
+        if len(fields) > 1:
+            raise ConfigError(f"{where}: two interface fields send this sub-domain its {kind}: {fields}")
+    has = {kind: bool(fields) for kind, fields in senders.items()}
+    if not has["velocity"]:
+        raise ConfigError(f"{where}: a coupled SPH sub-domain needs the velocity of the other sub-domain"
+                          " (an interface field named state... or v... with from = the other domain)")
+    if p.pressure_correction == "density" and not has["density"]:
+        raise ConfigError(f"{where}.params.pressure_correction = 'density' needs the other sub-domain's density"
+                          " (an interface field named state... or rho... from the other domain); or set"
+                          " pressure_correction = 'normal' or 'none'")
+    if p.pressure_correction == "normal" and (p.problem.dim != 2 or p.problem.kT > 0):
+        raise ConfigError(f"{where}.params.pressure_correction = 'normal' is implemented for deterministic"
+                          " 2D SPH (problem.kT = 0)")

@@ -19,46 +19,33 @@ from pathlib import Path
 import numpy as np
 
 from couplet.interface.errors import ConfigError
+from couplet.solvers.common.ports import wire
 from couplet.solvers.particles.health import StabilityError
 
 from . import analytic, checkpoint, output
 from .build import build
-from .config import Problem
-from .hybrid import field_role
+from .config import Problem, ports, schedule
 from .physics import FLUID
 
 
+ROLES = {"state*": "state", "v*": "velocity", "u*": "velocity", "rho*": "density"}   # port -> what it carries
+
+
 def _links(ctx):
+    """[(uniface, {field: (role, sampler radius)} sent, {role: (field, FieldConfig)} received)], the
+    fields found through the declared ports (config.ports)."""
+    bound = {(w.uniface.name, w.field): w for ws in wire(ctx, ports(ctx.params)).values() for w in ws}
     links = []
     for name, uniface in ctx.unifaces.items():
         sends, receives = {}, {}
-        for fname, cfg in ctx.fields(name).items():
-            role = field_role(fname)
-            if cfg.source == ctx.domain:
-                sends[fname] = role
+        for fname in ctx.fields(name):          # in the case's order
+            w = bound[(name, fname)]
+            if w.port.direction == "send":
+                sends[fname] = ROLES[w.port.name]
             else:
-                receives[role] = (fname, cfg)
+                receives[ROLES[w.port.name]] = (fname, w.config)
         links.append((uniface, sends, receives))
     return links
-
-
-def _steps(ctx, dt: float) -> tuple[int, int]:
-    """(total steps, steps per exchange); dt_comm and t_end must be whole multiples of dt."""
-    t_end, dt_comm = ctx.run.t_end, ctx.run.dt_comm
-    total = t_end / dt
-    if abs(total - round(total)) > 1e-6 * total:
-        raise ConfigError(f"{ctx.case.file}: domains.{ctx.domain}.params.dt = {dt:g} must divide run.t_end ="
-                          f" {t_end:g} (t_end / dt = {total:.6g})")
-    if dt_comm is None:
-        return int(round(total)), 0
-    per = dt_comm / dt
-    if abs(per - round(per)) > 1e-6 * per or round(per) < 1:
-        raise ConfigError(f"{ctx.case.file}: run.dt_comm = {dt_comm:g} must be a whole number of domain"
-                          f" {ctx.domain!r} steps dt = {dt:g} (dt_comm / dt = {per:.6g})")
-    windows = t_end / dt_comm
-    if abs(windows - round(windows)) > 1e-6 * windows:
-        raise ConfigError(f"{ctx.case.file}: run.dt_comm = {dt_comm:g} must divide run.t_end = {t_end:g}")
-    return int(round(total)), int(round(per))
 
 
 def run(ctx) -> dict:
@@ -73,20 +60,9 @@ def run(ctx) -> dict:
     except ValueError as exc:
         raise ConfigError(f"{where}.params: {exc}") from None
     sysm = setup.system
-    total, per = _steps(ctx, setup.dt)
-    coupled = setup.region.coupled
-    if coupled and not links:
-        raise ConfigError(f"{where}.params.region: the region ends inside the problem box, so this domain"
-                          " needs an interface to the other resolution")
-    if links and not coupled:
-        raise ConfigError(f"{where}: has an interface but its region does not end inside the problem box")
-    if coupled and per == 0:
-        raise ConfigError(f"{ctx.case.file}: run.dt_comm: a coupled SPH case needs the exchange interval")
-    for key in ("checkpoint_every", "restart"):
-        if coupled and getattr(p, key) is not None:
-            raise ConfigError(f"{where}.params.{key}: checkpoints are implemented for a single-resolution SPH"
-                              " domain (a coupled one also holds the other program's frames and its insertion"
-                              " accounts)")
+    sched = schedule(p, setup.dt, ctx.run, ctx.case.file, f"domains.{ctx.domain}.params.dt")
+    total, per = sched.steps, (sched.per_exchange if sched.windowed else 0)
+    coupled = setup.region.coupled    # interface, dt_comm and checkpoints against it: config.check, at load
     every_ckpt = 0
     if p.checkpoint_every is not None:
         every_ckpt = p.checkpoint_every / setup.dt
