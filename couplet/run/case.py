@@ -273,8 +273,8 @@ def _takes_table(module: str, key: str) -> bool:
 
 def solver_configs(case: Case) -> dict:
     """Domain name -> its solver's config module (ports, check), or None for a third-party program."""
-    return {name: None if isinstance(dom.params, dict) else importlib.import_module(f"{dom.module}.config")
-            for name, dom in case.domains.items()}
+    return {name: None if dom.solver.endswith(".py") or isinstance(dom.params, dict)
+            else importlib.import_module(f"{dom.module}.config") for name, dom in case.domains.items()}
 
 
 def solver_params_class(module: str):
