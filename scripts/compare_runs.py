@@ -7,7 +7,8 @@ The old checkout is made as a git worktree of REF in a temporary folder, with a 
 sees this Python's packages and installs only couplet itself (no download). Both sides run
 `couplet run CASE --set ...` with the same short overrides (SHORT below) and the same seeds; every number
 in summary.json's metrics and in each domain's result.json metrics is compared: `identical` (bit for
-bit), `round-off` (relative difference <= --rtol), or `DIFFERS`. Exit status 1 when anything differs,
+bit), `round-off` (|difference| <= rtol * |value| + atol; atol covers numbers that are themselves round-off,
+such as a mass-balance residual of 1e-19), or `DIFFERS`. Exit status 1 when anything differs,
 a case fails on one side, or a metric exists on one side only.
 """
 from __future__ import annotations
@@ -67,7 +68,7 @@ def run_case(couplet: str, cwd: Path, case: str, out: Path) -> dict | str:
     return numbers(out)
 
 
-def verdict(old, new, rtol: float) -> str:
+def verdict(old, new, rtol: float, atol: float) -> str:
     if old == new:
         return "identical"
     try:
@@ -76,7 +77,7 @@ def verdict(old, new, rtol: float) -> str:
         return "DIFFERS"
     if math.isnan(a) and math.isnan(b):
         return "identical"
-    return "round-off" if abs(a - b) <= rtol * max(abs(a), abs(b), 1e-300) else "DIFFERS"
+    return "round-off" if abs(a - b) <= rtol * max(abs(a), abs(b)) + atol else "DIFFERS"
 
 
 def old_checkout(ref: str, where: Path) -> str:
@@ -94,6 +95,7 @@ def main(argv=None) -> int:
     parser.add_argument("--ref", required=True, help="git commit or branch of the old checkout")
     parser.add_argument("--cases", default="", help="comma-separated case names (default: every case)")
     parser.add_argument("--rtol", type=float, default=1e-10, help="relative difference called round-off")
+    parser.add_argument("--atol", type=float, default=1e-15, help="absolute difference called round-off")
     parser.add_argument("--json", default="", help="also write the comparison to this file")
     args = parser.parse_args(argv)
 
@@ -118,7 +120,7 @@ def main(argv=None) -> int:
                 if key not in old or key not in new:
                     v = "only in new" if key not in old else "only in old"
                 else:
-                    v = verdict(old[key], new[key], args.rtol)
+                    v = verdict(old[key], new[key], args.rtol, args.atol)
                 bad += v not in ("identical", "round-off")
                 rows.append({"case": case, "metric": key, "old": old.get(key), "new": new.get(key), "verdict": v})
             worst = {r["verdict"] for r in rows if r["case"] == case}
