@@ -3,7 +3,7 @@
     python scripts/bench_interface.py [--sizes 1000,10000,100000] [--steps 20] [--out runs/bench_interface.json]
 
 A sender pushes N points of one scalar on a 3D lattice (spacing 1, 10 layers thick) and commits every
-step; a receiver fetches at N points shifted by (0.25, 0.25, 0.25). Samplers as in REFERENCE.md's MUI
+step; a receiver fetches at N points shifted by (0.25, 0.25, 0.25). Samplers as in the MUI
 figures: nearest + exact, Gaussian (r = 2.5, ~65 neighbours) + exact, Gaussian + mean over 10 frames,
 moving average (r = 2) + exact. The receiver waits with barrier(t) before each timed fetch, so fetch
 time excludes waiting for the sender. Reported (medians over the steps): push and commit ns/point
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-# MUI (C++, commit b130c7a) on this kind of machine, 1+1 ranks, ns per point (REFERENCE.md)
+# MUI (C++, commit b130c7a) measured on this kind of machine (2-core Xeon), 1+1 ranks, ns per point
 MUI = {  # (N, sampler): (push, fetch)
     (10_000, "nearest+exact"): (22, 131), (10_000, "gaussian+exact"): (26, 879),
     (10_000, "gaussian+mean10"): (40, 12_300), (10_000, "moving_average+exact"): (23, 404),
@@ -152,7 +152,7 @@ def main() -> None:
           " cold: a new sampler each fetch (search redone, as MUI), warm: cached operator,"
           " moving: query points moved every fetch (prepared sampler)")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps({"rows": rows, "mui_reference": "REFERENCE.md, MUI b130c7a"}, indent=1))
+    Path(args.out).write_text(json.dumps({"rows": rows, "mui_reference": "MUI b130c7a, measured on a 2-core Xeon"}, indent=1))
     print(f"wrote {args.out}")
 
 

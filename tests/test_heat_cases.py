@@ -14,7 +14,7 @@ def test_default_case_split_equals_single_domain(tmp_path):
     assert summary["metrics"]["max_diff_vs_single_domain"] < 1e-12
     assert summary["metrics"]["l2_error_vs_analytic"] < 2e-4
     assert all(c["pass"] for c in summary["checks"].values())
-    written = json.loads((tmp_path / "summary.json").read_text())   # the schema of DESIGN.md
+    written = json.loads((tmp_path / "summary.json").read_text())   # the schema README.md documents
     assert set(written) >= {"case", "status", "wall_s", "domains", "metrics", "config"}
     for dom in written["domains"].values():
         assert set(dom) >= {"solver", "ranks", "steps", "wall_s", "startup_s", "coupling_s"}

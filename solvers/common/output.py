@@ -1,4 +1,4 @@
-"""HDF5 output with XDMF sidecars (the layout of DESIGN.md section 3), reusable by every solver.
+"""HDF5 output with XDMF sidecars (the run-folder layout of README.md), reusable by every solver.
 
 particles.h5: one group per snapshot, `snap_<step>`, with datasets id [n], x [n,3], v [n,3]
 (more if given) and attributes step, time; particles.xdmf lists them as a temporal collection
