@@ -190,8 +190,8 @@ def ports(params: Params) -> list:
 
     if not params.hybrid:
         return []
-    return [Port("u_particle", "send", "cell means of v_x over each dt_comm: [mean, standard error, samples]",
-                 components=3),
+    return [Port("u_particle", "send", "cell means of v_x over each dt_comm: [mean, standard error"
+                 " (-1 for the t = 0 snapshot), samples]", components=3),
             Port("u_continuum", "receive", "the continuum's velocity at the constrained layer's edges", required=True),
             Port("tau_continuum", "receive", "the continuum's shear stress at the truncation line (stress constraints)")]
 

@@ -131,8 +131,10 @@ class Exchange:
         count = sums[:, 0].sum(axis=0)
         mean = sums[:, 1].sum(axis=0) / np.maximum(count, 1.0)
         per_step = sums[:, 1] / np.maximum(sums[:, 0], 1.0)
+        if len(per_step) < 2:      # the snapshot pushed at t = 0: no error estimate, said by -1
+            return mean, np.full(self.nb, -1.0), count
         sem = np.array([block_average(per_step[:, k], BLOCKS)[1] for k in range(self.nb)])
-        return mean, np.nan_to_num(sem), count
+        return mean, sem, count    # finite: an interval holds >= BLOCKS steps (checked at load)
 
     def push(self, t, mean, sem, count):
         """Rank 0 pushes the rank-summed means (the others commit empty frames)."""

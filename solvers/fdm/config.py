@@ -158,7 +158,7 @@ def ports(params: Params) -> list:
             return [Port("u_continuum", "send", "u at the grid points (the particle region's constraint data)"),
                     Port("tau_continuum", "send", "shear stress density nu du/dy at the grid points"),
                     Port("u_particle", "receive", "the particle program's cell means of v_x: [mean, standard"
-                         " error, samples] per cell", components=3, required=True)]
+                         " error (-1: none, the t = 0 snapshot), samples] per cell", components=3, required=True)]
         from couplet.solvers.common.channel import channel_ports
 
         return channel_ports()
