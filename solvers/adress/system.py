@@ -89,7 +89,9 @@ class AdresSystem:
         e_intra = kernels.intramolecular(self.x, f, self.bonds, self.n_per, self.n_mol, self.fene[0],
                                          self.fene[1], c12, c6, e_shift, self.atom_rc ** 2)
         if not np.isfinite(e_intra):
-            raise FloatingPointError("adress: a bond reached the FENE maximum extension R0; reduce dt")
+            raise FloatingPointError("adress: a bond reached the FENE maximum extension R0 (the step is too"
+                                     " large for the bonds): reduce params.dt; 0.004 is stable for the"
+                                     " shipped tetrahedral liquid")
         spread = np.sqrt(((self.x - self.com[self.mol_of_atom]) ** 2).sum(1).max())
         off = self.offset()
         dist = np.abs(off)

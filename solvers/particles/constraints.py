@@ -32,6 +32,14 @@ from numba import njit
 
 
 @njit(cache=True)
+def _sublayer(y, y0, y1, nsub):
+    """Index of the sub-layer of [y0, y1) (nsub equal slabs) holding y, or -1 outside the layer."""
+    if y0 <= y < y1:
+        return min(int((y - y0) / (y1 - y0) * nsub), nsub - 1)
+    return -1
+
+
+@njit(cache=True)
 def layer_sums(x, v, f, types, wlocal, n, fluid_types, y0, y1, nsub):
     """Per sub-layer k of [y0, y1): [count, sum v (3), sum f (3), sum g] of own fluid particles
     (g the flux ramp (y - y0) / (y1 - y0))."""
@@ -39,14 +47,13 @@ def layer_sums(x, v, f, types, wlocal, n, fluid_types, y0, y1, nsub):
     for i in range(n):
         if types[i] >= fluid_types or wlocal[i] < 0.5:
             continue
-        y = x[i, 1]
-        if y0 <= y < y1:
-            k = min(int((y - y0) / (y1 - y0) * nsub), nsub - 1)
+        k = _sublayer(x[i, 1], y0, y1, nsub)
+        if k >= 0:
             out[k, 0] += 1.0
             for d in range(3):
                 out[k, 1 + d] += v[i, d]
                 out[k, 4 + d] += f[i, d]
-            out[k, 7] += (y - y0) / (y1 - y0)
+            out[k, 7] += (x[i, 1] - y0) / (y1 - y0)
     return out
 
 
@@ -58,8 +65,8 @@ def add_layer_force(x, f, types, wlocal, n, fluid_types, y0, y1, df, ramp):
         if types[i] >= fluid_types or wlocal[i] < 0.5:
             continue
         y = x[i, 1]
-        if y0 <= y < y1:
-            k = min(int((y - y0) / (y1 - y0) * nsub), nsub - 1)
+        k = _sublayer(y, y0, y1, nsub)
+        if k >= 0:
             w = (y - y0) / (y1 - y0) if ramp else 1.0
             for d in range(3):
                 f[i, d] += w * df[k, d]
