@@ -221,15 +221,18 @@ class Measurements:
         return metrics
 
     def _modes(self, out: Path, plots: bool) -> dict:
-        """Fluctuation ACFs and fits (modes.h5, modes.png); nu_fit, c_T_fit are those of the first k."""
+        """Fluctuation ACFs and fits (modes.h5, modes.png); nu_fit, c_T_fit, Gamma_T_fit, zeta_fit are those of the
+        first k (zeta = 2 rho Gamma_T - 4/3 rho nu, rho the mass density)."""
         P = self.P
-        rep = fluctuation_report.analyse(self.modes.series, P.modes_every * P.dt, P.modes_max_lag, P.blocks, P.kT)
+        rep = fluctuation_report.analyse(self.modes.series, P.modes_every * P.dt, P.modes_max_lag, P.blocks, P.kT,
+                                         rho=P.rho * P.mass)
         fluctuation_report.write_h5(out / "modes.h5", rep, self.modes.series)
         if plots:
             fluctuation_report.plot(out / "modes.png", rep, P.modes_nu_ref, P.modes_c_ref)
         m = rep["metrics"]
         return {**m, "nu_fit": m["nu_k1"], "nu_fit_err": m["nu_k1_err"], "c_T_fit": m["c_T_k1"],
-                "c_T_fit_err": m["c_T_k1_err"], "Gamma_T_fit": m["Gamma_T_k1"], "modes_s": self.modes.seconds}
+                "c_T_fit_err": m["c_T_k1_err"], "Gamma_T_fit": m["Gamma_T_k1"], "Gamma_T_fit_err": m["Gamma_T_k1_err"],
+                "zeta_fit": m["zeta_k1"], "zeta_fit_err": m["zeta_k1_err"], "modes_s": self.modes.seconds}
 
     def _shear_modes(self, out: Path, plots: bool) -> dict:
         """Lees-Edwards ACFs against exp(-nu alpha) (modes.h5, modes.png)."""

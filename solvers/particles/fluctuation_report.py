@@ -18,7 +18,7 @@ from . import hydrodynamics as hd
 
 
 def analyse(series: fl.ModeSeries, dt: float, max_lag: float = 30.0, blocks: int = 10, kT: float | None = None,
-            gamma0: float = 0.3) -> dict:
+            gamma0: float = 0.3, rho: float | None = None) -> dict:
     """ACFs (transverse: both parts averaged; longitudinal; density; the rho-g_L cross-correlation),
     fits (nu; c_T and Gamma_T from the longitudinal and from the density ACF) and the equal-time
     variance of every wave vector; dt = time between samples, max_lag in time units.
@@ -27,7 +27,8 @@ def analyse(series: fl.ModeSeries, dt: float, max_lag: float = 30.0, blocks: int
     variance_kq = N^2 <|g_a(k)|^2> / sum_j m_j^2 v_ja^2 (1 when the velocities of different particles
     are uncorrelated: <|v_a(k)|^2> = kT / (m N) with kT the run's kinetic temperature sum m v^2 / 3N).
     Over all wave vectors and components: variance_error = that ratio - 1, variance_error_err, and with
-    kT given variance_error_input_kT = N^2 <|g_a|^2> / (kT sum_j m_j) - 1."""
+    kT given variance_error_input_kT = N^2 <|g_a|^2> / (kT sum_j m_j) - 1. With the mass density rho given,
+    the bulk viscosity zeta_kq = 2 rho Gamma_T_kq - 4/3 rho nu_kq (`hydrodynamics.bulk_viscosity`)."""
     z = series.array()
     n, mass_sum, self_sum = series.scalars.T
     lag = int(round(max_lag / dt))
@@ -53,7 +54,10 @@ def analyse(series: fl.ModeSeries, dt: float, max_lag: float = 30.0, blocks: int
             fl.fit_sound(rec["rho"], dt, k, gamma0, form="density")
         var, var_err = fl.equal_time_variance(z[:, q - 1, 1:] * scale[:, 0], blocks)
         rec["variance"], rec["variance_err"] = var / self_sum.mean(), var_err / self_sum.mean()
-        for key in ("nu", "c_T", "Gamma_T", "c_T_rho", "variance"):
+        if rho is not None:
+            rec["zeta"], rec["zeta_err"] = hd.bulk_viscosity(rec["Gamma_T"], rec["nu"], rho,
+                                                             rec["Gamma_T_err"], rec["nu_err"])
+        for key in ("nu", "c_T", "Gamma_T", "c_T_rho", "variance") + (("zeta",) if rho is not None else ()):
             metrics[f"{key}_k{q}"] = float(rec[key])
             metrics[f"{key}_k{q}_err"] = float(rec[key + "_err"])
         modes.append(rec)
@@ -153,8 +157,9 @@ def write_h5(path: Path, report: dict, series: fl.ModeSeries | None = None) -> N
                 g.create_dataset(f"{name}_acf", data=rec[name + "_acf"])
                 g.create_dataset(f"{name}_err", data=rec[name + "_err"])
             for key in ("nu", "nu_err", "nu_window", "c_T", "c_T_err", "Gamma_T", "Gamma_T_err", "sound_window",
-                        "c_T_rho", "c_T_rho_err", "variance", "variance_err"):
-                g.attrs[key] = rec[key]
+                        "c_T_rho", "c_T_rho_err", "variance", "variance_err", "zeta", "zeta_err"):
+                if key in rec:
+                    g.attrs[key] = rec[key]
         if series is not None:
             f.create_dataset("series", data=series.array())
             f.create_dataset("series_scalars", data=series.scalars)

@@ -62,6 +62,13 @@ def cross(t, k, c, gamma):
     return np.real(-(c * k / w) * np.exp(-gamma * k * k * t) * np.sin(w * t))
 
 
+def bulk_viscosity(gamma, nu, rho, gamma_err=0.0, nu_err=0.0):
+    """zeta = 2 rho Gamma_T - 4/3 rho nu (from Gamma_T = (4 eta/3 + zeta) / (2 rho), eta = rho nu, the
+    isothermal sound attenuation) and its error, the two errors added in quadrature."""
+    zeta = 2.0 * rho * gamma - 4.0 * rho * nu / 3.0
+    return zeta, float(np.hypot(2.0 * rho * gamma_err, 4.0 * rho * nu_err / 3.0))
+
+
 # ---------------------------------------------------------------------- Lees-Edwards shear
 def advected(k0, shear_rate, t):
     """k(t) = (k_x, k_y - gdot t k_x, k_z) for each t: shape (len(t), 3)."""
