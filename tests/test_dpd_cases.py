@@ -85,6 +85,9 @@ def test_shear_correlations_case_small(tmp_path):
                   "domains.dpd.params.box=[10.0, 10.0, 3.0]", "domains.dpd.params.shear_rate=0.5",
                   "domains.dpd.params.modes_max_lag=8.0", "domains.dpd.params.blocks=5")
     assert m["shear_origins"] == 46 and m["T2_deviation"] < 0.3
+    # C_L against the sheared sound theory, within 5 of its block errors (about 0.1 a lag here)
+    assert m["L_deviation"] < 5 * max(m[f"L_err_k{q}"] for q in (1, 2, 3)) < 0.8
     with h5py.File(tmp_path / "modes.h5") as f:
         assert f["k1/T2_acf"][0] == pytest.approx(1.0) and f.attrs["shear_rate"] == 0.5
+        assert f["k1/L_theory"][0] == pytest.approx(1.0)
     assert (tmp_path / "modes.png").stat().st_size > 10000

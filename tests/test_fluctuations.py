@@ -230,3 +230,17 @@ def test_lees_edwards_estimator_on_a_synthetic_sheared_plane_wave():
         assert np.all(np.abs(c - theory)[inside] < 4 * err[inside] + 1e-9) and err[inside].max() < 0.08
         decays.append(c[5])
     assert decays[1] > decays[2] + 0.05                            # t = 1: (k, +k) 0.83, (k, -k) 0.74
+
+
+def test_sheared_longitudinal_exact_form():
+    """At gdot = 0 the exact sheared C_L is the exact damped `longitudinal`; without damping its phase is
+    c_T beta (the seed form); under shear and damping it stays within the sin term (Gamma k0 / c) of the seed form."""
+    k0, t = np.array([2 * np.pi / 10, 2 * np.pi / 10, 0.0]), np.linspace(0, 12, 97)
+    c, g = 4.0, 0.3
+    assert np.allclose(hd.sheared_longitudinal(k0, 0.0, t, c, g, exact=True),
+                       hd.longitudinal(t, np.linalg.norm(k0), c, g), atol=1e-6)
+    assert np.allclose(hd.sheared_longitudinal(k0, 0.2, t, c, 0.0, exact=True),
+                       hd.sheared_longitudinal(k0, 0.2, t, c, 0.0), atol=1e-5)
+    diff = hd.sheared_longitudinal(k0, 0.2, t, c, g, exact=True) - hd.sheared_longitudinal(k0, 0.2, t, c, g)
+    assert 0.02 < np.max(np.abs(diff)) < 2 * g * np.linalg.norm(k0) / c
+    assert hd.bulk_viscosity(0.3, 0.25, 3.0, 0.01, 0.02) == pytest.approx((1.8 - 1.0, np.hypot(0.06, 0.08)))

@@ -79,6 +79,7 @@ class Params:
     modes_max_lag: float = 30.0         # longest lag of the ACFs (time units)
     modes_nu_ref: float | None = None   # reference nu and c_T drawn (dashed) in modes.png
     modes_c_ref: float | None = None
+    modes_gamma_ref: float | None = None   # with modes_c_ref: Gamma_T of the sheared C_L theory (Lees-Edwards)
     snapshot_every: float | None = None  # time between particle snapshots (the final one is always written)
     checkpoint_every: float | None = None  # time between checkpoints (RUN_DIR/DOMAIN/checkpoint.h5)
     restart: str | None = None          # continue from this checkpoint file

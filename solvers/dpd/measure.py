@@ -236,7 +236,9 @@ class Measurements:
 
     def _shear_modes(self, out: Path, plots: bool) -> dict:
         """Lees-Edwards ACFs against exp(-nu alpha) (modes.h5, modes.png)."""
-        rep = fluctuation_report.analyse_shear(self.modes, self.P.modes_nu_ref, self.P.blocks)
+        P = self.P
+        rep = fluctuation_report.analyse_shear(self.modes, P.modes_nu_ref, P.blocks, c_T=P.modes_c_ref,
+                                               gamma=P.modes_gamma_ref)
         fluctuation_report.write_shear_h5(out / "modes.h5", rep)
         if plots:
             fluctuation_report.plot_shear(out / "modes.png", rep)

@@ -71,11 +71,14 @@ def analyse(series: fl.ModeSeries, dt: float, max_lag: float = 30.0, blocks: int
     return {"metrics": metrics, "modes": modes, "dt": dt, "blocks": blocks}
 
 
-def analyse_shear(sampler, nu: float, blocks: int = 10, c_min: float = 0.1) -> dict:
+def analyse_shear(sampler, nu: float, blocks: int = 10, c_min: float = 0.1, c_T: float | None = None,
+                  gamma: float | None = None) -> dict:
     """Lees-Edwards ACFs (T1, T2, L, rho per requested k0) against C_T2 = exp(-nu alpha) and
     C_T1 = (k0/k(t)) exp(-nu alpha). Metrics per k0 q: T2_deviation_kq (T1_deviation_kq) = max |C - theory|
     over the lags before the theory falls below c_min, T2_bias_kq the mean of C - theory there and T2_err_kq
-    the mean block error; T2_deviation = the largest deviation over the k0."""
+    the mean block error; T2_deviation = the largest deviation over the k0. With c_T and Gamma_T given, also
+    C_L against `hydrodynamics.sheared_longitudinal` (exact=True), over the lags where its envelope
+    (k/k0)^(1/2) exp(-Gamma alpha) is above c_min: L_deviation_kq, L_err_kq, L_deviation."""
     t = np.arange(sampler.lags + 1) * sampler.interval
     metrics, modes = {}, []
     for q, (n, corrs) in enumerate(zip(sampler.numbers, sampler.correlations(blocks)), start=1):
@@ -90,8 +93,16 @@ def analyse_shear(sampler, nu: float, blocks: int = 10, c_min: float = 0.1) -> d
             metrics[f"{comp}_deviation_k{q}"] = float(np.max(np.abs(rec[comp + "_acf"] - theory)[inside]))
             metrics[f"{comp}_bias_k{q}"] = float(np.mean((rec[comp + "_acf"] - theory)[inside]))
             metrics[f"{comp}_err_k{q}"] = float(np.mean(rec[comp + "_err"][inside]))
+        if c_T is not None and gamma is not None:
+            rec["L_theory"] = hd.sheared_longitudinal(k0, sampler.rate, t, c_T, gamma, exact=True)
+            k_t = np.linalg.norm(hd.advected(k0, sampler.rate, t), axis=1)
+            inside = np.sqrt(k_t / np.linalg.norm(k0)) * np.exp(-gamma * hd.sheared_alpha(k0, sampler.rate, t)) >= c_min
+            metrics[f"L_deviation_k{q}"] = float(np.max(np.abs(rec["L_acf"] - rec["L_theory"])[inside]))
+            metrics[f"L_err_k{q}"] = float(np.mean(rec["L_err"][inside]))
         modes.append(rec)
     metrics["T2_deviation"] = max(metrics[f"T2_deviation_k{q}"] for q in range(1, len(modes) + 1))
+    if c_T is not None and gamma is not None:
+        metrics["L_deviation"] = max(metrics[f"L_deviation_k{q}"] for q in range(1, len(modes) + 1))
     metrics["shear_origins"] = float(len(sampler.products))
     return {"metrics": metrics, "modes": modes, "dt": sampler.interval, "blocks": blocks, "shear_rate": sampler.rate}
 

@@ -109,8 +109,21 @@ def sheared_transverse(k0, shear_rate, t, nu, component="T2"):
     return c * np.linalg.norm(k0) / k_t
 
 
-def sheared_longitudinal(k0, shear_rate, t, c_T, gamma):
-    """C_L = (k(t)/k0)^(1/2) exp(-Gamma alpha) cos(c_T beta) (WKB: wave action conserved)."""
+def sheared_longitudinal(k0, shear_rate, t, c_T, gamma, exact: bool = False):
+    """C_L = (k(t)/k0)^(1/2) exp(-Gamma alpha) cos(c_T beta) (WKB: wave action conserved).
+
+    exact: the phase is int_0^t omega(|k(s)|) ds with omega(k) = k sqrt(c_T^2 - Gamma^2 k^2), and the
+    initial-slope term -(Gamma k0^2 / omega(k0)) sin(phase) is kept, so that at gdot = 0 this is the
+    exact damped form `longitudinal` (the seed form drops both: 4 % of the amplitude at k = 2 pi/10)."""
+    t = np.asarray(t, float)
+    k_0 = np.linalg.norm(k0)
     k_t = np.linalg.norm(advected(k0, shear_rate, t), axis=1)
-    return np.sqrt(k_t / np.linalg.norm(k0)) * np.exp(-gamma * sheared_alpha(k0, shear_rate, t)) \
-        * np.cos(c_T * sheared_beta(k0, shear_rate, t))
+    envelope = np.sqrt(k_t / k_0) * np.exp(-gamma * sheared_alpha(k0, shear_rate, t))
+    if not exact:
+        return envelope * np.cos(c_T * sheared_beta(k0, shear_rate, t))
+    fine = np.linspace(0.0, max(float(np.max(t)), 1e-12), 40 * max(len(t), 50) + 1)
+    kf = np.linalg.norm(advected(k0, shear_rate, fine), axis=1)
+    w = kf * np.sqrt(np.maximum(c_T * c_T - gamma * gamma * kf * kf, 0.0))
+    phase = np.interp(t, fine, np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(fine))]))
+    w0 = k_0 * np.sqrt(max(c_T * c_T - gamma * gamma * k_0 * k_0, 1e-300))
+    return envelope * (np.cos(phase) - gamma * k_0 * k_0 / w0 * np.sin(phase))

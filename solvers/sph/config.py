@@ -107,6 +107,11 @@ class Params:
     profile_bins: int = 40              # velocity profile bins written to fields.h5
     sample_every: int = 10              # perturbation: amplitude sampled every so many steps
     check_dt: bool = True               # refuse dt above twice the usual acoustic / viscous limits
+    # Fourier modes for the fluctuation ACFs (modes.py; kind = "periodic", dim = 3, kT > 0), after run.t_equil
+    modes_every: int = 0                # steps between samples (0: off)
+    modes_k: tuple[tuple[int, int, int], ...] = ((1, 0, 0), (2, 0, 0))   # k = 2 pi (n_x/L_x, n_y/L_y, n_z/L_z)
+    modes_max_lag: float = 30.0         # longest lag of the ACFs (time units)
+    modes_blocks: int = 10              # blocks of time origins for the errors
 
     def __post_init__(self):
         sp = self.spacing if isinstance(self.spacing, tuple) else (self.spacing,)
@@ -129,6 +134,17 @@ class Params:
         require(self.sample_every >= 1, "sample_every", f"must be >= 1, got {self.sample_every}")
         require(self.checkpoint_every is None or self.checkpoint_every > 0, "checkpoint_every",
                 f"must be > 0, got {self.checkpoint_every}")
+        require(self.modes_every >= 0, "modes_every", f"must be >= 0 (0: off), got {self.modes_every}")
+        require(all(len(n) == 3 and any(n) and all(float(c).is_integer() for c in n) for n in self.modes_k),
+                "modes_k", f"must be non-zero integer triples (n_x, n_y, n_z), got {list(self.modes_k)}")
+        require(self.modes_max_lag > 0, "modes_max_lag", f"must be > 0, got {self.modes_max_lag}")
+        require(self.modes_blocks >= 2, "modes_blocks", f"must be >= 2, got {self.modes_blocks}")
+        pr = self.problem
+        require(not (self.modes_every and self.restart), "restart",
+                "the Fourier modes (modes_every) are not kept in checkpoints: set modes_every = 0 to restart")
+        require(not self.modes_every or (pr.kind == "periodic" and pr.dim == 3 and pr.kT > 0 and not self.region),
+                "modes_every", "Fourier modes are sampled in a fully periodic 3D SDPD box (problem.kind = 'periodic',"
+                f" dim = 3, kT > 0, no region); got kind = {pr.kind!r}, dim = {pr.dim}, kT = {pr.kT:g}")
 
     def spacings(self, dim: int) -> tuple[float, ...]:
         sp = self.spacing if isinstance(self.spacing, tuple) else (self.spacing,) * dim

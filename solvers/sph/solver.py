@@ -108,6 +108,8 @@ def run(ctx) -> dict:
     steps = total - first           # the whole stepping phase: measurements, output, coupling included
     per_step = metrics[f"particle_steps_{ctx.domain}"] / max(total, 1)
     metrics["particle_steps_per_s"] = per_step * steps / loop_s if loop_s > 0 and steps else float("nan")
+    if "modes_s" in metrics and loop_s > 0:
+        metrics["modes_share"] = metrics["modes_s"] / loop_s        # share of the run the mode sampling took
     return metrics
 
 
@@ -162,6 +164,11 @@ class Recorder:
         self.snapshots = []
         rep = ctx.params.report
         self.report = None if rep is None else (np.array([r[0] for r in rep]), np.array([r[1] for r in rep]))
+        self.modes = None            # Fourier modes for the fluctuation ACFs (modes.py)
+        if ctx.params.modes_every:
+            from .modes import SphModes
+
+            self.modes = SphModes(ctx.params, self.sys, int(round(ctx.run.t_equil / dt)))
 
     # ------------------------------------------------------------------ sampling
     def _rows(self):
@@ -207,6 +214,8 @@ class Recorder:
             g = self.s.wall_names.index("cylinder")
             fx, fy = self._sum(*s.wall_force(g))
             self.series.append((s.t, fx, fy))
+        if self.modes is not None:
+            self.modes.sample(n)
         if self.snap_every and n > 0 and (n % self.snap_every == 0 or n == self.total):
             self.snapshots.append(output.gather_snapshot(s, n))
 
@@ -251,6 +260,8 @@ class Recorder:
             metrics["drag"] = float(late.mean())
             if pr.drag_reference:
                 metrics["drag_rel_error"] = abs(float(late.mean()) / pr.drag_reference - 1.0)
+        if self.modes is not None:
+            metrics.update(self.modes.finish(ctx.out, ctx.rank))
         n_fluid = int(round(self._sum(len(s.fluid_rows()))[0]))
         metrics[f"n_fluid_{dom}"] = n_fluid
         if self.coupler is not None:
