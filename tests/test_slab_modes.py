@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from couplet.solvers.particles import fluctuations as fl
-from couplet.solvers.particles.slab_modes import SlabModeSampler, analyse_slabs, slab_sample_row
+from couplet.solvers.particles.slab_modes import SlabModeSampler, analyse_slabs, plot_slabs, slab_sample_row, write_slabs_h5
 
 
 def test_slab_sums_against_a_direct_numpy_sum():
@@ -55,7 +55,7 @@ def test_ideal_gas_variance_in_every_slab():
     assert abs(s_k - 1) < 3 * s_err
 
 
-def test_slab_acf_of_a_shear_wave_per_slab():
+def test_slab_acf_of_a_shear_wave_per_slab(tmp_path):
     """A transverse wave v_x = sum_q a_q(t) cos(k_q z + phi) with OU amplitudes of rate nu k_q^2 (nu = 0.5) on
     particles that do not move: every slab sees the same C_T2 = exp(-nu k^2 t), and the fitted nu agrees."""
     rng = np.random.default_rng(12)
@@ -74,3 +74,11 @@ def test_slab_acf_of_a_shear_wave_per_slab():
     for slab in rep["slabs"]:
         assert np.all(np.abs(slab["nu"] - nu) < 4 * slab["nu_err"]) and np.all(slab["nu_err"] < 0.15 * nu)
         assert np.all(slab["deviation"] < 0.15)
+    write_slabs_h5(tmp_path / "slabs.h5", rep)
+    plot_slabs(tmp_path / "slabs.png", rep, nu)
+    import h5py
+
+    with h5py.File(tmp_path / "slabs.h5") as f:
+        assert f["slab1/T2_acf"].shape == (2, 81) and f["slab1"].attrs["samples"] == 6000
+        assert np.allclose(f["slab2/nu"][()], rep["slabs"][2]["nu"])
+    assert (tmp_path / "slabs.png").stat().st_size > 10000

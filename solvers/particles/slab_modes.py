@@ -140,3 +140,48 @@ def analyse_slabs(sampler: SlabModeSampler, dt: float, max_lag: float, blocks: i
                 rec["deviation"].append(float(np.max(np.abs(rec[components[0] + "_acf"][-1] - theory)[inside])))
         out.append({key: (np.asarray(val) if isinstance(val, list) else val) for key, val in rec.items()})
     return {"slabs": out, "k": sampler.k, "dt": dt, "blocks": blocks, "components": tuple(components)}
+
+
+def write_slabs_h5(path, rep: dict) -> None:
+    """Group slab<s> per slab (edges, samples, mean_count, t and each ACF [K, lags] with its error,
+    nu, variance, deviation per wave vector); the wave vectors as dataset k."""
+    import h5py
+
+    with h5py.File(path, "w") as f:
+        f.attrs["dt_sample"] = rep["dt"]
+        f.attrs["blocks"] = rep["blocks"]
+        f.create_dataset("k", data=rep["k"])
+        for s, slab in enumerate(rep["slabs"]):
+            g = f.create_group(f"slab{s}")
+            for key, val in slab.items():
+                if np.ndim(val) == 0:
+                    g.attrs[key] = val
+                else:
+                    g.create_dataset(key, data=np.asarray(val))
+
+
+def plot_slabs(path, rep: dict, nu: float | None = None) -> None:
+    """The first component's ACF per wave vector (columns) and slab (curves), with exp(-nu k^2 t) dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    name = rep["components"][0]
+    ks = rep["k"]
+    fig, axes = plt.subplots(1, len(ks), figsize=(4.5 * len(ks), 3.4), squeeze=False)
+    for q, ax in enumerate(axes[0]):
+        for s, slab in enumerate(rep["slabs"]):
+            t, c, e = slab["t"], slab[name + "_acf"][q], slab[name + "_err"][q]
+            ax.fill_between(t, c - e, c + e, color=f"C{s}", alpha=0.25, lw=0)
+            lo, hi = slab["edges"]
+            ax.plot(t, c, color=f"C{s}", lw=1, label=f"[{lo:g}, {hi:g})")
+        if nu is not None:
+            ax.plot(t, hd.transverse(t, float(np.linalg.norm(ks[q])), nu), "k--", lw=0.8, label="exp(-nu k^2 t)")
+        ax.axhline(0, color="0.7", lw=0.5)
+        ax.set(xlabel="t", title=f"C_{name}, k = {np.round(ks[q], 4).tolist()}")
+        ax.title.set_fontsize(8)
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
