@@ -244,3 +244,33 @@ def test_sheared_longitudinal_exact_form():
     diff = hd.sheared_longitudinal(k0, 0.2, t, c, g, exact=True) - hd.sheared_longitudinal(k0, 0.2, t, c, g)
     assert 0.02 < np.max(np.abs(diff)) < 2 * g * np.linalg.norm(k0) / c
     assert hd.bulk_viscosity(0.3, 0.25, 3.0, 0.01, 0.02) == pytest.approx((1.8 - 1.0, np.hypot(0.06, 0.08)))
+
+
+def test_stored_modes_reanalyse_to_the_same_metrics(tmp_path):
+    """A run's modes.h5 (write_h5 with the series) read back as StoredSeries gives analyse's metrics exactly,
+    and head(n) is the analysis of the first n samples (the run-length sweep, scripts/fluctuation_run_length.py)."""
+    from couplet.solvers.particles import fluctuation_report as fr
+
+    k, dt, n = 2 * np.pi / 10, 0.1, 6000
+    rng = np.random.default_rng(8)
+    sound = _sound_process(n, dt, k, 4.0, 0.3, rng)                # density (x) and longitudinal current (v)
+    trans = _ou(n, np.exp(-0.3 * k * k * dt), 2, rng)
+    series = fl.ModeSeries([[k, 0.0, 0.0]])
+    for s in range(n):
+        z = np.array([sound[s, 0], sound[s, 1], trans[s, 0], trans[s, 1]]) * 100.0   # N = 100: the raw sums
+        series.add(np.column_stack([z.real, z.imag]).ravel()[None, :], 100.0, 100.0, 100.0)
+    rep = fr.analyse(series, dt, max_lag=20.0, blocks=10, rho=2.0)
+    fr.write_h5(tmp_path / "modes.h5", rep, series)
+    stored = fr.StoredSeries.read(tmp_path / "modes.h5")
+    again = fr.analyse(stored, dt, max_lag=20.0, blocks=10, rho=2.0)["metrics"]
+    assert again == pytest.approx(rep["metrics"], rel=1e-12, abs=1e-15)
+    assert rep["metrics"]["nu_k1"] == pytest.approx(0.3, rel=0.15)
+    assert rep["metrics"]["zeta_k1"] == pytest.approx(2 * 2.0 * 0.3 - 4 / 3 * 2.0 * 0.3, abs=0.3)
+    half = fr.analyse(stored.head(n // 2), dt, max_lag=20.0, blocks=10)["metrics"]
+    assert half == pytest.approx(fr.analyse(series_head(series, n // 2), dt, max_lag=20.0, blocks=10)["metrics"])
+
+
+def series_head(series, n):
+    out = fl.ModeSeries(series.k)
+    out.extend(series.raw()[:n])
+    return out

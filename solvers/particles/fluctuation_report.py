@@ -177,6 +177,32 @@ def write_h5(path: Path, report: dict, series: fl.ModeSeries | None = None) -> N
             f.create_dataset("k", data=series.k)
 
 
+class StoredSeries:
+    """The modes a `write_h5` file stored (series, series_scalars, k), re-analysable with `analyse`;
+    `head(n)` keeps the first n samples (e.g. the statistical error against run length)."""
+
+    def __init__(self, z, scalars, k):
+        self.z, self.scalars, self.k = np.asarray(z, complex), np.asarray(scalars, float), np.asarray(k, float)
+
+    @classmethod
+    def read(cls, path) -> "StoredSeries":
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            if "series" not in f:
+                raise ValueError(f"{path}: no stored modes (dataset 'series'); written without the series")
+            return cls(f["series"][()], f["series_scalars"][()], f["k"][()])
+
+    def __len__(self) -> int:
+        return len(self.z)
+
+    def array(self) -> np.ndarray:
+        return self.z
+
+    def head(self, n: int) -> "StoredSeries":
+        return StoredSeries(self.z[:n], self.scalars[:n], self.k)
+
+
 def plot(path: Path, report: dict, nu_ref: float | None = None, c_ref: float | None = None) -> None:
     """ACFs (band: one block error) against the theory with the fitted parameters (solid) and with
     the reference nu, c_T (dashed, Gamma_T fitted): one row per wave vector."""
