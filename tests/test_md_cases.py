@@ -18,7 +18,7 @@ def test_lj_fluid_tiny(tmp_path):
     summary = run_case("lj-fluid", out=tmp_path, quiet=True, overrides=[
         "run.t_end=5.0", "run.t_equil=2.0", "domains.md.params.box=[8.0, 8.0, 8.0]",
         "domains.md.params.structure_every=50", "domains.md.params.snapshot_every=1.5",
-        "domains.md.params.drift_steps=200"])
+        "domains.md.params.drift_steps=200", "domains.md.params.plots=true"])
     assert summary["status"] == "ok", summary["error"]
     m = summary["metrics"]
     assert set(CONTRACT) <= set(m)
@@ -50,7 +50,8 @@ def test_lj_fluid_tiny(tmp_path):
 def test_polymer_melt_tiny(tmp_path):
     summary = run_case("polymer-melt", out=tmp_path, quiet=True, overrides=[
         "run.t_end=5.0", "run.t_equil=2.0", "domains.md.params.box=[7.0, 7.0, 7.0]",
-        "domains.md.params.pushoff_steps=300", "domains.md.params.structure_every=25"])
+        "domains.md.params.pushoff_steps=300", "domains.md.params.structure_every=25",
+        "domains.md.params.plots=true"])
     assert summary["status"] == "ok", summary["error"]
     m = summary["metrics"]
     assert m["n_particles"] == 290

@@ -82,7 +82,7 @@ class Params:
     snapshot_every: float | None = None  # time between particle snapshots (the final one is always written)
     checkpoint_every: float | None = None  # time between checkpoints (RUN_DIR/DOMAIN/checkpoint.h5)
     restart: str | None = None          # continue from this checkpoint file
-    plots: bool = True
+    plots: bool = False                 # PNG figures (matplotlib costs 1-2 s; `couplet report RUN` draws fields.h5)
     coupling: CouplingParams = field(default_factory=CouplingParams)   # hybrid particle-continuum mode
 
     def __post_init__(self):

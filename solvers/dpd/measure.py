@@ -11,7 +11,7 @@ import numpy as np
 
 from couplet.solvers.particles import pairs
 from couplet.solvers.particles import fluctuation_report
-from couplet.solvers.particles.analysis import RDF, Profiles, block_average
+from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average
 from couplet.solvers.particles.fluctuations import ModeSampler, box_wavevectors
 from couplet.solvers.particles.shear_fluctuations import ShearModeSampler
 from couplet.solvers.common.output import write_fields
@@ -31,7 +31,7 @@ class Measurements:
         self.profiles = Profiles(1, length, P.profile_bins, area, P.mass, lo=lo)
         self.block_sums = np.zeros((P.blocks,) + self.profiles.sums.shape)
         self.sample_index = 0
-        self.rdf = RDF(min(P.rdf_rmax, 0.5 * box.min()), P.rdf_bins) if (P.rdf_samples and not walls) else None
+        self.rdf = RDF(min(P.rdf_rmax, 0.5 * box.min()), P.rdf_bins, RDF_MAX_PARTICLES) if (P.rdf_samples and not walls) else None
         span = n_steps - n_equil
         self.rdf_steps = set(n_equil + int(round(span * (k + 1) / P.rdf_samples)) for k in range(P.rdf_samples)) \
             if self.rdf else set()
@@ -83,9 +83,11 @@ class Measurements:
         self.series["step"].append(sim.step_count)
         p = sim.system.p
         rows = p.local_view()
-        fluid = p.type[rows] < sim.n_fluid
-        x, v = p.x[rows][fluid], p.v[rows][fluid]
-        virial = None if sim.pvir is None else sim.pvir[rows][fluid]
+        x, v = p.x[rows], p.v[rows]           # views where there are no ghost rows
+        virial = None if sim.pvir is None else sim.pvir[rows]
+        if sim.n_types > sim.n_fluid:         # frozen wall particles are not sampled
+            fluid = p.type[rows] < sim.n_fluid
+            x, v, virial = x[fluid], v[fluid], None if virial is None else virial[fluid]
         before = self.profiles.sums.copy()
         self.profiles.add(x, v, virial)
         b = min(self.sample_index * P.blocks // self.n_samples, P.blocks - 1)

@@ -42,7 +42,7 @@ class Params:
     drift_steps: int = 1000             # NVE steps (thermostat off) at the end of production for energy_drift
     snapshot_every: float | None = None  # time between particle snapshots (the final one is always written)
     grid: list[int] | None = None       # processor grid (default: chosen by the engine)
-    plots: bool = True
+    plots: bool = False                 # PNG figures (matplotlib costs 1-2 s; `couplet report RUN` draws fields.h5)
 
     def __post_init__(self):
         require(len(self.box) == 3 and all(b > 0 for b in self.box), "box",

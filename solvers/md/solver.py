@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from couplet.solvers.particles.analysis import RDF, Profiles, block_average
+from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average
 from couplet.solvers.common.output import SnapshotWriter, write_fields
 from couplet.solvers.particles.health import TemperatureBand, check_motion
 
@@ -109,7 +109,7 @@ class Recorder:
         self.root = root
         self.series = {k: [] for k in ("t", "kT", "pressure", "pe", "etot")}
         self.nve_from = None
-        self.rdf = RDF(min(p.rdf_rmax, 0.5 * min(p.box)), p.rdf_bins)
+        self.rdf = RDF(min(p.rdf_rmax, 0.5 * min(p.box)), p.rdf_bins, RDF_MAX_PARTICLES)
         self.chains = ChainStats(p.n_chains, p.chain_length, p.box, p.rdf_rmax, p.rdf_bins, p.fene_r0) \
             if p.chain_length else None
         self.profile = Profiles(2, p.box[2], p.profile_bins, p.box[0] * p.box[1], 1.0)   # along z, own particles

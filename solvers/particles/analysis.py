@@ -2,8 +2,10 @@
 
 The radial distribution function counts pairs in numba on a cell grid of its own (cells of at
 least rmax / 2, whatever the solver's cut-off: it visits about 3.7 candidates per pair within
-rmax); the binned profiles are one numba pass for all their sums. Nothing here materialises the
-list of pairs.
+rmax); with `max_particles` a larger configuration is first thinned at random to about that many
+rows (an independent thinning leaves g(r) unchanged, bonded chains included; the cost falls as
+the square of the fraction kept). The binned profiles are one numba pass for all their sums.
+Nothing here materialises the list of pairs.
 """
 from __future__ import annotations
 
@@ -11,6 +13,11 @@ import numpy as np
 from numba import njit
 
 RDF_CELLS_PER_RMAX = 2        # the RDF's cells are >= rmax / 2 wide: its stencil reaches 2 cells
+# What the DPD and MD solvers pass as max_particles: g(r) of a larger configuration counts the pairs
+# of about this many rows, more pairs per configuration than the shipped DPD and MD boxes (about
+# 3,000 particles) give. Measured at N = 24,000 (rmax = 3): 73 ms a configuration with all rows,
+# about 10 steps' time; a third of the rows costs a ninth of that.
+RDF_MAX_PARTICLES = 8000
 
 
 def block_average(samples, blocks: int = 10):
@@ -33,16 +40,23 @@ def block_average(samples, blocks: int = 10):
 class RDF:
     """Radial distribution function g(r) of a periodic box, accumulated over configurations."""
 
-    def __init__(self, rmax: float, bins: int):
+    def __init__(self, rmax: float, bins: int, max_particles: int | None = None):
         self.edges = np.linspace(0.0, rmax, bins + 1)
         self.counts = np.zeros(bins)
         self.norm = 0.0
+        self.max_particles = max_particles
 
     def add(self, x, box) -> None:
-        """One configuration: every pair at minimum-image distance r <= min(rmax, box / 2) counts twice."""
+        """One configuration: every pair at minimum-image distance r <= min(rmax, box / 2) counts twice.
+
+        More than max_particles rows: a fixed random subset of the rows (row k kept with probability
+        max_particles / rows, the same rows in every configuration of that size)."""
         box = np.asarray(box, float)
         rmax = min(self.edges[-1], 0.5 * box.min() - 1e-9)
-        x = np.mod(np.asarray(x, float), box)
+        x = np.asarray(x, float)
+        if self.max_particles and len(x) > self.max_particles:
+            x = x[np.random.default_rng(len(x)).random(len(x)) < self.max_particles / len(x)]
+        x = np.mod(x, box)
         hist = np.zeros(len(self.counts), np.int64)
         _rdf_pair_counts(np.ascontiguousarray(x), box, rmax, self.edges, hist)
         self.counts += 2.0 * hist
