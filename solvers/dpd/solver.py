@@ -9,7 +9,9 @@ every `snapshot_every`), fields.h5 (+ .xdmf) with the profiles and g(r), thermo.
 checkpoint.h5 when asked.
 
 Metrics (rank 0): kT, kT_err, pressure, pressure_err (block averages), momentum_max (largest
-|total momentum| / N seen), pair_energy, n_particles; with Lees-Edwards viscosity from the
+|total momentum| / N seen), pair_energy, n_particles; particle_steps_per_s (the stepping phase,
+its sampling and output included), measure_share (sampling, health checks, snapshots and the final
+files, of the solver's wall time from set-up to metrics) and output_share (the final files); with Lees-Edwards viscosity from the
 shear stress; with the reverse-Poiseuille body force viscosity from parabolic fits of the two
 halves; with walls density_flatness (max |rho_bin / rho_mean - 1| over the channel) and
 wall_slab_flatness (the slabs of the adaptive force), and, when the walls move, couette_deviation
@@ -64,10 +66,12 @@ def run_dpd(params, run, out, comm=None, log=None, ctx=None) -> dict:
         ctx.started()
     setup_s = time.perf_counter() - t0
     t_loop, steps_run, first = time.perf_counter(), 0, True
+    measure_s = 0.0                  # wall seconds of the steps' sampling, health checks and output
     while sim.step_count < n_steps:
         sim.step()
+        t_step = time.perf_counter()
         if first:                    # the first step compiles what the set-up did not: time from here
-            t_loop, first = time.perf_counter(), False
+            t_loop, first = t_step, False
         else:
             steps_run += 1
         m.after_step()
@@ -80,12 +84,18 @@ def run_dpd(params, run, out, comm=None, log=None, ctx=None) -> dict:
             _checkpoint(sim, m, out / "checkpoint.h5")
         if ctx is not None:
             ctx.progress(sim.t, s)
-    loop_s = time.perf_counter() - t_loop
+        measure_s += time.perf_counter() - t_step
+    t_end = time.perf_counter()
+    loop_s = t_end - t_loop
     _snapshot(sim, snaps)
     metrics = m.finish(out, rank0, plots=P.plots)
+    output_s = time.perf_counter() - t_end
+    run_s = time.perf_counter() - t0
     metrics.update(steps_per_s=steps_run / loop_s if loop_s > 0 else float("nan"),
                    particle_steps_per_s=steps_run * sim.n_total / loop_s if loop_s > 0 else float("nan"),
-                   setup_s=setup_s, n_particles=float(sim.n_total))
+                   setup_s=setup_s, n_particles=float(sim.n_total),
+                   # of the solver's run (set-up to metrics): the measurements and output, the final files
+                   measure_share=(measure_s + output_s) / run_s, output_share=output_s / run_s)
     if "modes_s" in metrics and loop_s > 0:
         metrics["modes_share"] = metrics["modes_s"] / loop_s        # share of the run the mode sampling took
     if rank0:

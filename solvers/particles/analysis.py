@@ -248,12 +248,18 @@ def _profile_sums(xa, v, virial, has_virial, lo, length, bins):
         if not (k >= 0 and k < bins):
             continue
         b = int(k)
+        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
         out[0, b] += 1.0
-        for d in range(3):
-            out[1 + d, b] += v[i, d]
-        for c in range(6):
-            a, e = (0, 1, 2, 0, 0, 1)[c], (0, 1, 2, 1, 2, 2)[c]
-            out[4 + c, b] += v[i, a] * v[i, e]
-            if has_virial:
+        out[1, b] += vx
+        out[2, b] += vy
+        out[3, b] += vz
+        out[4, b] += vx * vx        # the pairs of PAIRS: xx yy zz xy xz yz
+        out[5, b] += vy * vy
+        out[6, b] += vz * vz
+        out[7, b] += vx * vy
+        out[8, b] += vx * vz
+        out[9, b] += vy * vz
+        if has_virial:
+            for c in range(6):
                 out[10 + c, b] += virial[i, c]
     return out
