@@ -6,6 +6,8 @@
     python scripts/bench_particles.py --suite dpd md sph   # also the LJ and polymer melts (bench_md.py,
                                                            # against LAMMPS) and 2D SPH Poiseuille (bench_sph.py,
                                                            # against PySPH), each in the same run as its peer
+    python scripts/bench_particles.py --suite runs         # every particle case end to end (`couplet run`)
+                                                           # beside its kernel and LAMMPS (bench_runs.py)
 
 The system: rho = 3, a = 25, gamma = 4.5, kT = 1, rc = 1, velocity-Verlet (LAMMPS: pair dpd,
 fix nve, neighbor skin 0.5 at dt = 0.04 and 0.3 at dt = 0.01, its best on this machine). Each
@@ -284,9 +286,10 @@ def worker(code, n, dt, steps, reps):
 
 # ---------------------------------------------------------------- main
 def main(argv=None):
-    """Dispatch the suites: dpd (here), md (bench_md.py: LJ melt, Kremer-Grest melt), sph (bench_sph.py)."""
+    """Dispatch the suites: dpd (here), md (bench_md.py: LJ melt, Kremer-Grest melt), sph (bench_sph.py),
+    runs (bench_runs.py: every particle case through `couplet run`, its kernel and LAMMPS)."""
     ap = argparse.ArgumentParser(add_help=False)
-    ap.add_argument("--suite", nargs="+", choices=["dpd", "md", "sph"], default=["dpd"])
+    ap.add_argument("--suite", nargs="+", choices=["dpd", "md", "sph", "runs"], default=["dpd"])
     args, rest = ap.parse_known_args(argv)
     for suite in args.suite:
         if suite == "dpd":
