@@ -212,20 +212,24 @@ def end_to_end(n, dt, steps):
 
 # ---------------------------------------------------------------- LAMMPS
 def lammps_available() -> bool:
+    """Whether the `lammps` module imports and starts (its library and the MPI it links load)."""
     try:
         _preload_mpi()
-        import lammps  # noqa: F401
+        from lammps import lammps
 
+        lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"]).close()
         return True
     except Exception:
         return False
 
 
 def _preload_mpi():
-    """The PyPI LAMMPS wheel links libmpi.so.12: load the one the mpich wheel installed."""
-    for path in glob.glob(os.path.join(sys.prefix, "lib", "libmpi.so.12*")):
-        ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
-        return
+    """The PyPI LAMMPS wheel links libmpi.so.12: load the one the mpich wheel installed (in this
+    environment or the Python it was made from)."""
+    for prefix in (sys.prefix, sys.base_prefix):
+        for path in glob.glob(os.path.join(prefix, "lib", "libmpi.so.12*")):
+            ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+            return
 
 
 def lammps_run(n, dt, steps, reps, comm=None):

@@ -146,11 +146,21 @@ def lammps(kind: str, case: str, overrides: list[str], steps: int = 100) -> dict
         r = bench_particles.lammps_run(n, p.dt, steps, 3)
         return {"n": n, "particle_steps_per_s": r["throughput"]}
     cells = int(round((p.rho * np.prod(p.box) / 4.0) ** (1.0 / 3.0)))
+    bench_particles._preload_mpi()
+    from lammps import lammps as LAMMPS
+
     script = bench_md.LJ_IN.replace("0.8442", f"{p.rho!r}").replace("1.44", f"{p.T!r}")
-    with tempfile.TemporaryDirectory() as tmp:
-        runs = [bench_md.run_lammps(bench_md.lammps_command(), script.format(
-            n=cells, steps=steps * 5, neigh="delay 0 every 1 check yes"), Path(tmp)) for _ in range(3)]
-    return {"n": 4 * cells ** 3, "particle_steps_per_s": max(r["atom_steps_per_s"] for r in runs)}
+    script = script.format(n=cells, steps=100, neigh="delay 0 every 1 check yes")
+    lmp = LAMMPS(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    for line in script.splitlines():
+        lmp.command(line)                               # ends with a 100-step warm-up run
+    best = np.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        lmp.command(f"run {5 * steps} pre no post no")
+        best = min(best, time.perf_counter() - t)
+    lmp.close()
+    return {"n": 4 * cells ** 3, "particle_steps_per_s": 4 * cells ** 3 * 5 * steps / best}
 
 
 def main(argv=None) -> list[dict]:
