@@ -5,8 +5,8 @@ out, comm)` is the same without the driver (tests call it in-process). Schedule:
 to run.t_end; measurements after run.t_equil (thermodynamic samples every `sample_every` steps,
 binned profiles, `rdf_samples` configurations for g(r)); walls adapt their force during the
 equilibration. Output in RUN_DIR/DOMAIN: particles.h5 (+ .xdmf) with the final snapshot (and
-every `snapshot_every`), fields.h5 (+ .xdmf) with the profiles and g(r), thermo.csv, PNG plots,
-checkpoint.h5 when asked.
+every `snapshot_every`), fields.h5 (+ .xdmf) with the profiles and g(r), thermo.csv, PNG plots
+with plots = true, checkpoint.h5 when asked.
 
 Metrics (rank 0): kT, kT_err, pressure, pressure_err (block averages), momentum_max (largest
 |total momentum| / N seen), pair_energy, n_particles; particle_steps_per_s (the stepping phase,

@@ -8,7 +8,9 @@ whole production is NVE.
 
 Output in the domain folder: thermo.txt (time series), fields.h5/.xdmf (RDF; for melts the
 bond-length distribution and the centre-of-mass RDF), particles.h5/.xdmf (snapshots, the last
-one always), rdf.png, bond_length.png, com_rdf.png.
+one always); with plots = true rdf.png, bond_length.png, com_rdf.png. g(r) of more than
+RDF_MAX_PARTICLES atoms counts a fixed random subset of them (rank 0 computes it while the others
+wait: at N = 32,000 and rmax = 4 the whole count cost about 50 ms every structure sample).
 """
 from __future__ import annotations
 
