@@ -11,7 +11,7 @@ import numpy as np
 
 from couplet.solvers.particles import pairs
 from couplet.solvers.particles import fluctuation_report
-from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average
+from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average, load_kernels
 from couplet.solvers.particles.fluctuations import ModeSampler, box_wavevectors
 from couplet.solvers.particles.shear_fluctuations import ShearModeSampler
 from couplet.solvers.common.output import write_fields
@@ -32,6 +32,7 @@ class Measurements:
         self.block_sums = np.zeros((P.blocks,) + self.profiles.sums.shape)
         self.sample_index = 0
         self.rdf = RDF(min(P.rdf_rmax, 0.5 * box.min()), P.rdf_bins, RDF_MAX_PARTICLES) if (P.rdf_samples and not walls) else None
+        load_kernels()                     # the measurement kernels' compiled code, in the set-up
         span = n_steps - n_equil
         self.rdf_steps = set(n_equil + int(round(span * (k + 1) / P.rdf_samples)) for k in range(P.rdf_samples)) \
             if self.rdf else set()

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average
+from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average, load_kernels
 from couplet.solvers.common.output import SnapshotWriter, write_fields
 from couplet.solvers.particles.health import TemperatureBand, check_motion
 
@@ -116,6 +116,7 @@ class Recorder:
             if p.chain_length else None
         self.profile = Profiles(2, p.box[2], p.profile_bins, p.box[0] * p.box[1], 1.0)   # along z, own particles
         self.dec = sim.md.dec
+        load_kernels()                     # the measurement kernels' compiled code, before production
 
     def thermo(self, sim, kind: str) -> None:
         s = sim.sample(kind)

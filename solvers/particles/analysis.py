@@ -185,6 +185,14 @@ def _rdf_pair_counts(x, box, rmax, edges, hist):
                                     hist[k] += 1
 
 
+def load_kernels() -> None:
+    """Load the compiled g(r) and profile kernels now (numba's on-disk cache: 20-100 ms each in a
+    fresh process), so that the first sample of a timed production phase does not pay it."""
+    x = np.full((2, 3), 0.5)
+    _rdf_pair_counts(x, np.ones(3), 0.25, np.linspace(0.0, 0.25, 3), np.zeros(2, np.int64))
+    _profile_sums(np.zeros(2), x, np.zeros((0, 6)), False, 0.0, 1.0, 2)
+
+
 class Profiles:
     """Time-averaged profiles in bins along one axis: density, velocity, kinetic temperature, stress.
 
