@@ -31,7 +31,8 @@ class Measurements:
         self.profiles = Profiles(1, length, P.profile_bins, area, P.mass, lo=lo)
         self.block_sums = np.zeros((P.blocks,) + self.profiles.sums.shape)
         self.sample_index = 0
-        self.rdf = RDF(min(P.rdf_rmax, 0.5 * box.min()), P.rdf_bins, RDF_MAX_PARTICLES) if (P.rdf_samples and not walls) else None
+        self.rdf = (RDF(min(P.rdf_rmax, 0.5 * box.min()), P.rdf_bins, RDF_MAX_PARTICLES)
+                    if (P.rdf_samples and not walls) else None)
         load_kernels()                     # the measurement kernels' compiled code, in the set-up
         span = n_steps - n_equil
         self.rdf_steps = set(n_equil + int(round(span * (k + 1) / P.rdf_samples)) for k in range(P.rdf_samples)) \

@@ -11,9 +11,9 @@ with plots = true, checkpoint.h5 when asked.
 Metrics (rank 0): kT, kT_err, pressure, pressure_err (block averages), momentum_max (largest
 |total momentum| / N seen), pair_energy, n_particles; particle_steps_per_s (the stepping phase,
 its sampling and output included), measure_share (sampling, health checks, snapshots and the final
-files, of the solver's wall time from set-up to metrics) and output_share (the final files); with Lees-Edwards viscosity from the
-shear stress; with the reverse-Poiseuille body force viscosity from parabolic fits of the two
-halves; with walls density_flatness (max |rho_bin / rho_mean - 1| over the channel) and
+files, of the solver's wall time from set-up to metrics) and output_share (the final files); with
+Lees-Edwards viscosity from the shear stress; with the reverse-Poiseuille body force viscosity
+from parabolic fits of the two halves; with walls density_flatness (max |rho_bin / rho_mean - 1| over the channel) and
 wall_slab_flatness (the slabs of the adaptive force), and, when the walls move, couette_deviation
 (max |u - linear fit| / |u_top - u_bottom|), slip, and viscosity (the binned shear stress sigma_xy
 away from the walls over the fitted shear rate).
