@@ -87,17 +87,22 @@ def baseline_run(path: str, case: str, overrides: list[str]) -> dict:
             "cpu_s": s.get("cpu_s")}
 
 
-def _timed(step, steps: int, reps: int = 3) -> float:
-    """Best wall seconds of `steps` calls of step(), after 10 warm-up calls."""
-    for _ in range(10):
-        step()
+def _timed(advance, steps: int, reps: int = 3) -> float:
+    """Best wall seconds of advance(steps), after advance(10) as a warm-up."""
+    advance(10)
     best = np.inf
     for _ in range(reps):
         t = time.perf_counter()
-        for _ in range(steps):
-            step()
+        advance(steps)
         best = min(best, time.perf_counter() - t)
     return best
+
+
+def _stepper(step):
+    def advance(k):
+        for _ in range(k):
+            step()
+    return advance
 
 
 def kernel(kind: str, case: str, overrides: list[str], steps: int = 100) -> dict:
@@ -105,13 +110,12 @@ def kernel(kind: str, case: str, overrides: list[str], steps: int = 100) -> dict
     from couplet.run.case import load_case
 
     c = load_case(case, overrides)
-    name, dom = next(iter(c.domains.items()))
-    p = dom.params
+    p = next(iter(c.domains.values())).params
     if kind == "dpd":
         from couplet.solvers.dpd.simulation import DPDSimulation
 
         sim = DPDSimulation(dataclasses.replace(p, sample_every=10 ** 9), seed=1)
-        n, step = sim.n_total, sim.step
+        n, advance = sim.n_total, _stepper(sim.step)
     elif kind == "md":
         from couplet.solvers.md.simulation import Simulation
 
@@ -120,15 +124,15 @@ def kernel(kind: str, case: str, overrides: list[str], steps: int = 100) -> dict
         thermostat = "langevin" if p.thermostat == "none" else p.thermostat
         n = sim.n
 
-        def step():
-            sim.integrate(1, thermostat, p.dt, energy_every=10 ** 9)
+        def advance(k):           # one call: integrate() evaluates the forces once when it starts
+            sim.integrate(k, thermostat, p.dt, energy_every=10 ** 9)
     else:
         from couplet.solvers.sph.build import build
 
         s = build(p.problem, p).system
         s.start()
-        n, step = s.p.n, s.step
-    wall = _timed(step, steps)
+        n, advance = s.p.n, _stepper(s.step)
+    wall = _timed(advance, steps)
     return {"n": int(n), "particle_steps_per_s": n * steps / wall}
 
 
