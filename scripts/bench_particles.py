@@ -6,6 +6,8 @@
     python scripts/bench_particles.py --suite dpd md sph   # also the LJ and polymer melts (bench_md.py,
                                                            # against LAMMPS) and 2D SPH Poiseuille (bench_sph.py,
                                                            # against PySPH), each in the same run as its peer
+    python scripts/bench_particles.py --suite runs         # every particle case end to end (`couplet run`)
+                                                           # beside its kernel and LAMMPS (bench_runs.py)
 
 The system: rho = 3, a = 25, gamma = 4.5, kT = 1, rc = 1, velocity-Verlet (LAMMPS: pair dpd,
 fix nve, neighbor skin 0.5 at dt = 0.04 and 0.3 at dt = 0.01, its best on this machine). Each
@@ -210,20 +212,24 @@ def end_to_end(n, dt, steps):
 
 # ---------------------------------------------------------------- LAMMPS
 def lammps_available() -> bool:
+    """Whether the `lammps` module imports and starts (its library and the MPI it links load)."""
     try:
         _preload_mpi()
-        import lammps  # noqa: F401
+        from lammps import lammps
 
+        lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"]).close()
         return True
     except Exception:
         return False
 
 
 def _preload_mpi():
-    """The PyPI LAMMPS wheel links libmpi.so.12: load the one the mpich wheel installed."""
-    for path in glob.glob(os.path.join(sys.prefix, "lib", "libmpi.so.12*")):
-        ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
-        return
+    """The PyPI LAMMPS wheel links libmpi.so.12: load the one the mpich wheel installed (in this
+    environment or the Python it was made from)."""
+    for prefix in (sys.prefix, sys.base_prefix):
+        for path in glob.glob(os.path.join(prefix, "lib", "libmpi.so.12*")):
+            ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+            return
 
 
 def lammps_run(n, dt, steps, reps, comm=None):
@@ -284,9 +290,10 @@ def worker(code, n, dt, steps, reps):
 
 # ---------------------------------------------------------------- main
 def main(argv=None):
-    """Dispatch the suites: dpd (here), md (bench_md.py: LJ melt, Kremer-Grest melt), sph (bench_sph.py)."""
+    """Dispatch the suites: dpd (here), md (bench_md.py: LJ melt, Kremer-Grest melt), sph (bench_sph.py),
+    runs (bench_runs.py: every particle case through `couplet run`, its kernel and LAMMPS)."""
     ap = argparse.ArgumentParser(add_help=False)
-    ap.add_argument("--suite", nargs="+", choices=["dpd", "md", "sph"], default=["dpd"])
+    ap.add_argument("--suite", nargs="+", choices=["dpd", "md", "sph", "runs"], default=["dpd"])
     args, rest = ap.parse_known_args(argv)
     for suite in args.suite:
         if suite == "dpd":

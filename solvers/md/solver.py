@@ -8,7 +8,9 @@ whole production is NVE.
 
 Output in the domain folder: thermo.txt (time series), fields.h5/.xdmf (RDF; for melts the
 bond-length distribution and the centre-of-mass RDF), particles.h5/.xdmf (snapshots, the last
-one always), rdf.png, bond_length.png, com_rdf.png.
+one always); with plots = true rdf.png, bond_length.png, com_rdf.png. g(r) of more than
+RDF_MAX_PARTICLES atoms counts a fixed random subset of them (rank 0 computes it while the others
+wait: at N = 32,000 and rmax = 4 the whole count cost about 50 ms every structure sample).
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ import time
 
 import numpy as np
 
-from couplet.solvers.particles.analysis import RDF, Profiles, block_average
+from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average, load_kernels
 from couplet.solvers.common.output import SnapshotWriter, write_fields
 from couplet.solvers.particles.health import TemperatureBand, check_motion
 
@@ -109,11 +111,12 @@ class Recorder:
         self.root = root
         self.series = {k: [] for k in ("t", "kT", "pressure", "pe", "etot")}
         self.nve_from = None
-        self.rdf = RDF(min(p.rdf_rmax, 0.5 * min(p.box)), p.rdf_bins)
+        self.rdf = RDF(min(p.rdf_rmax, 0.5 * min(p.box)), p.rdf_bins, RDF_MAX_PARTICLES)
         self.chains = ChainStats(p.n_chains, p.chain_length, p.box, p.rdf_rmax, p.rdf_bins, p.fene_r0) \
             if p.chain_length else None
         self.profile = Profiles(2, p.box[2], p.profile_bins, p.box[0] * p.box[1], 1.0)   # along z, own particles
         self.dec = sim.md.dec
+        load_kernels()                     # the measurement kernels' compiled code, before production
 
     def thermo(self, sim, kind: str) -> None:
         s = sim.sample(kind)

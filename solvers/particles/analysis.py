@@ -2,8 +2,10 @@
 
 The radial distribution function counts pairs in numba on a cell grid of its own (cells of at
 least rmax / 2, whatever the solver's cut-off: it visits about 3.7 candidates per pair within
-rmax); the binned profiles are one numba pass for all their sums. Nothing here materialises the
-list of pairs.
+rmax); with `max_particles` a larger configuration is first thinned at random to about that many
+rows (an independent thinning leaves g(r) unchanged, bonded chains included; the cost falls as
+the square of the fraction kept). The binned profiles are one numba pass for all their sums.
+Nothing here materialises the list of pairs.
 """
 from __future__ import annotations
 
@@ -11,6 +13,11 @@ import numpy as np
 from numba import njit
 
 RDF_CELLS_PER_RMAX = 2        # the RDF's cells are >= rmax / 2 wide: its stencil reaches 2 cells
+# What the DPD and MD solvers pass as max_particles: g(r) of a larger configuration counts the pairs
+# of about this many rows, more pairs per configuration than the shipped DPD and MD boxes (about
+# 3,000 particles) give. Measured at N = 24,000 (rmax = 3): 73 ms a configuration with all rows,
+# about 10 steps' time; a third of the rows costs a ninth of that.
+RDF_MAX_PARTICLES = 8000
 
 
 def block_average(samples, blocks: int = 10):
@@ -33,16 +40,23 @@ def block_average(samples, blocks: int = 10):
 class RDF:
     """Radial distribution function g(r) of a periodic box, accumulated over configurations."""
 
-    def __init__(self, rmax: float, bins: int):
+    def __init__(self, rmax: float, bins: int, max_particles: int | None = None):
         self.edges = np.linspace(0.0, rmax, bins + 1)
         self.counts = np.zeros(bins)
         self.norm = 0.0
+        self.max_particles = max_particles
 
     def add(self, x, box) -> None:
-        """One configuration: every pair at minimum-image distance r <= min(rmax, box / 2) counts twice."""
+        """One configuration: every pair at minimum-image distance r <= min(rmax, box / 2) counts twice.
+
+        More than max_particles rows: a fixed random subset of the rows (row k kept with probability
+        max_particles / rows, the same rows in every configuration of that size)."""
         box = np.asarray(box, float)
         rmax = min(self.edges[-1], 0.5 * box.min() - 1e-9)
-        x = np.mod(np.asarray(x, float), box)
+        x = np.asarray(x, float)
+        if self.max_particles and len(x) > self.max_particles:
+            x = x[np.random.default_rng(len(x)).random(len(x)) < self.max_particles / len(x)]
+        x = np.mod(x, box)
         hist = np.zeros(len(self.counts), np.int64)
         _rdf_pair_counts(np.ascontiguousarray(x), box, rmax, self.edges, hist)
         self.counts += 2.0 * hist
@@ -171,6 +185,14 @@ def _rdf_pair_counts(x, box, rmax, edges, hist):
                                     hist[k] += 1
 
 
+def load_kernels() -> None:
+    """Load the compiled g(r) and profile kernels now (numba's on-disk cache: 20-100 ms each in a
+    fresh process), so that the first sample of a timed production phase does not pay it."""
+    x = np.full((2, 3), 0.5)
+    _rdf_pair_counts(x, np.ones(3), 0.25, np.linspace(0.0, 0.25, 3), np.zeros(2, np.int64))
+    _profile_sums(np.zeros(2), x, np.zeros((0, 6)), False, 0.0, 1.0, 2)
+
+
 class Profiles:
     """Time-averaged profiles in bins along one axis: density, velocity, kinetic temperature, stress.
 
@@ -234,12 +256,18 @@ def _profile_sums(xa, v, virial, has_virial, lo, length, bins):
         if not (k >= 0 and k < bins):
             continue
         b = int(k)
+        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
         out[0, b] += 1.0
-        for d in range(3):
-            out[1 + d, b] += v[i, d]
-        for c in range(6):
-            a, e = (0, 1, 2, 0, 0, 1)[c], (0, 1, 2, 1, 2, 2)[c]
-            out[4 + c, b] += v[i, a] * v[i, e]
-            if has_virial:
+        out[1, b] += vx
+        out[2, b] += vy
+        out[3, b] += vz
+        out[4, b] += vx * vx        # the pairs of PAIRS: xx yy zz xy xz yz
+        out[5, b] += vy * vy
+        out[6, b] += vz * vz
+        out[7, b] += vx * vy
+        out[8, b] += vx * vz
+        out[9, b] += vy * vz
+        if has_virial:
+            for c in range(6):
                 out[10 + c, b] += virial[i, c]
     return out
