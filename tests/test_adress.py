@@ -4,6 +4,7 @@ conservation of H-AdResS in NVE."""
 import numpy as np
 import pytest
 
+from couplet.solvers.adress.cgtable import CGTable
 from couplet.solvers.adress.build import TETRA_BONDS, tetra_liquid
 from couplet.solvers.adress.integrate import Integrator
 from couplet.solvers.adress.system import AdresSystem, Regions
@@ -12,11 +13,12 @@ from couplet.solvers.md.potentials import WCA_RC, lj_params
 
 BOX = (20.0, 8.0, 8.0)        # 128 molecules at the tetrahedral liquid's molecule density 0.1
 REGIONS = Regions(10.0, 3.0, 3.0)
+MORSE = CGTable.from_morse(0.105, 2.4, 2.31)
 
 
 def make(form, x):
     return AdresSystem(BOX, x, np.ones(len(x)), TETRA_BONDS, 4, REGIONS, form, lj_params(1.0, 1.0, WCA_RC, True),
-                       WCA_RC, (0.105, 2.4, 2.31), 2.31, (30.0, 1.5))
+                       WCA_RC, MORSE, (30.0, 1.5))
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from couplet.solvers.adress.config import Params
 from couplet.solvers.adress.thermoforce import ThermoForce
 
 CONTRACT = ("density_deviation", "kT_deviation")
-TINY = ["run.t_equil=2.0", "run.t_end=4.0", "domains.adress.params.box=[20.0, 8.0, 8.0]",
+TINY = ["run.t_equil=2.0", "run.t_end=4.0", "domains.adress.params.box=[20.0, 10.0, 10.0]",
         "domains.adress.params.d_at=3.0", "domains.adress.params.d_hy=3.0", "domains.adress.params.gamma=2.0"]
 
 
@@ -18,7 +18,7 @@ def test_hadress_nve_tiny(tmp_path):
     assert s["status"] == "ok", s["error"]
     m = s["metrics"]
     assert set(CONTRACT) <= set(m)
-    assert m["n_molecules"] == 128 and m["steps"] == 1000
+    assert m["n_molecules"] == 200 and m["steps"] == 1000
     assert m["energy_drift"] < 1e-3                 # NVE: the H-AdResS Hamiltonian is conserved
     assert m["kT"] == pytest.approx(1.0, rel=0.1)
     assert 0 < m["atom_fraction"] < 1               # the CG region does no atomistic work
@@ -50,6 +50,10 @@ def test_params_checked():
         Params(d_hy=0.0)
     with pytest.raises(ValueError, match="box"):
         Params(box=(30.0, 5.0, 10.0))                          # thinner than 3 CG cut-offs
+    with pytest.raises(ValueError, match="thermostat"):
+        Params(form="product", thermostat="none")              # force AdResS has no Hamiltonian
+    with pytest.raises(ValueError, match="fec"):
+        Params(form="product", thermostat="langevin", fec=True)
     assert Params().n_molecules == 300
 
 

@@ -3,7 +3,8 @@
 LJ units (sigma = epsilon = m = k_B = 1). A tetrahedral liquid (Praprotnik, Delle Site & Kremer,
 J. Chem. Phys. 123, 224106, 2005; the ESPResSo++ AdResS example): 4-atom molecules, WCA between
 atoms of different molecules, FENE + WCA on the 6 bonds of a molecule, and one CG bead per
-molecule at its centre of mass with a Morse potential cut at its minimum. The atomistic slab
+molecule at its centre of mass with a tabulated pair potential (`cg_table`, e.g. from iterative
+Boltzmann inversion, ibi.py) or else a Morse potential cut at its minimum. The atomistic slab
 |x - xc| < d_at is flanked by hybrid ramps of width d_hy; the rest of the periodic box is CG.
 """
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from couplet.interface.errors import ConfigError
 from couplet.solvers.common.params import require
 
 WCA_RC = 2.0 ** (1.0 / 6.0)
@@ -34,13 +36,18 @@ class Params:
     cg_epsilon: float = 0.105             # Morse CG potential (ESPResSo++ example values)
     cg_alpha: float = 2.4
     cg_rmin: float = 2.31                 # also its cut-off
+    cg_table: str = ""                    # a tabulated CG potential (columns r U F, cgtable.CGTable) beside
+                                          # case.toml, used instead of the Morse potential when set
     bin_width: float = 2.0                # density / temperature profile bins along x
     sample_every: int = 10                # steps between profile and energy samples
+    tf_table: str = ""                    # initial F_th (columns s F_th Phi) beside case.toml, e.g. a converged one
+    fec: bool = False                     # H-AdResS: one free-energy-compensation run before the TF iterations
     tf_iterations: int = 0                # thermodynamic-force iterations before production (0: plain)
     tf_time: float = 20.0                 # simulated time per iteration (density measured over it)
     tf_prefactor: float = 5.0             # 1 / (rho0^2 kappa_T) for the number density (ideal gas: kT / rho0 = 10)
     tf_smooth: float = 1.0                # Gaussian smoothing length of the density profile
     tf_pad: float = 1.0                   # F_th acts on |x - xc| in [d_at - pad, d_at + d_hy + pad]
+    kT_limit: float = 0.25                # production stops when a bin's kT (last 50 samples) is off T by more
     plots: bool = True
 
     def __post_init__(self):
@@ -65,6 +72,12 @@ class Params:
         require(self.n_molecules >= 2, "rho", f"rho x volume gives {self.n_molecules} molecules; need at least 2")
         require(0 < self.bin_width <= self.box[0] / 2, "bin_width", f"must be in (0, box[0]/2], got {self.bin_width}")
         require(self.sample_every >= 1, "sample_every", f"must be >= 1, got {self.sample_every}")
+        require(self.kT_limit > 0, "kT_limit", f"must be > 0 (relative), got {self.kT_limit}")
+        require(not (self.form == "product" and self.thermostat == "none"), "thermostat",
+                "force AdResS (form = 'product') has no Hamiltonian: it heats without a thermostat; set"
+                " thermostat = 'langevin'")
+        require(not (self.fec and self.form != "symmetric"), "fec",
+                "the free-energy compensation is for H-AdResS (form = 'symmetric'), got form = 'product'")
         require(self.tf_iterations >= 0, "tf_iterations", f"must be >= 0, got {self.tf_iterations}")
         require(self.tf_time > 0, "tf_time", f"must be > 0, got {self.tf_time}")
         require(self.tf_prefactor > 0, "tf_prefactor", f"must be > 0, got {self.tf_prefactor}")
@@ -82,3 +95,44 @@ class Params:
 def ports(params) -> list:
     """AdResS couples resolutions inside one box: no interface fields."""
     return []
+
+
+def cg_potential(p: Params, case_dir, where: str):
+    """The CG pair potential of p (a cgtable.CGTable): the file params.cg_table beside case.toml, or
+    the Morse potential; a missing or malformed table, or one too long for the box, is a ConfigError."""
+    from pathlib import Path
+
+    from .cgtable import CGTable
+
+    if not p.cg_table:
+        return CGTable.from_morse(p.cg_epsilon, p.cg_alpha, p.cg_rmin)
+    try:
+        table = CGTable.load(Path(case_dir) / p.cg_table)
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"{where}: params.cg_table = {p.cg_table!r}: {e}") from None
+    if min(p.box) < 3 * table.rc:
+        raise ConfigError(f"{where}: params.cg_table = {p.cg_table!r} has cut-off {table.rc:g}: every side of"
+                          f" params.box {list(p.box)} must be at least 3 times it")
+    return table
+
+
+def thermoforce_table(p: Params, case_dir, where: str):
+    """The initial thermodynamic force params.tf_table (a thermoforce.ThermoForce) beside case.toml."""
+    from pathlib import Path
+
+    from .thermoforce import ThermoForce
+
+    try:
+        return ThermoForce.load(Path(case_dir) / p.tf_table, p.d_at - p.tf_pad, p.d_at + p.d_hy + p.tf_pad)
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"{where}: params.tf_table = {p.tf_table!r}: {e}") from None
+
+
+def check(case, domain: str) -> None:
+    """`couplet check`: the run window and the table files of the domain."""
+    p = case.domains[domain].params
+    if case.run.t_end <= case.run.t_equil:
+        raise ConfigError(f"{case.file}: run.t_end = {case.run.t_end} must exceed run.t_equil = {case.run.t_equil}")
+    cg_potential(p, case.dir, str(case.file))
+    if p.tf_table:
+        thermoforce_table(p, case.dir, str(case.file))

@@ -5,19 +5,16 @@ Atom pairs (WCA between atoms of different molecules, on the atom cell grid):
     atom_pair: data = (ids, mol_of_atom, w_mol, v_md [n_mol]),  par = (c12, c6, e_shift, symmetric)
 
 returns lambda F_ij and lambda V_ij and adds V_ij / 2 to v_md of both molecules (V^MD_a = 1/2
-sum_b V^MD_ab, Potestio et al. 2013). Bead pairs (shifted Morse between centres of mass, on the
-bead cell grid):
+sum_b V^MD_ab, Potestio et al. 2013). Bead pairs (the tabulated CG potential between centres of
+mass, cgtable.CGTable, on the bead cell grid):
 
-    bead_pair: data = (ids, w_mol, v_cg [n_mol]),  par = (eps, alpha, r_min, symmetric)
+    bead_pair: data = (ids, w_mol, v_cg [n_mol]),  par = (h, U table, F table, symmetric)
 
 returns (1 - lambda) F_ab and (1 - lambda) V_ab and adds V_ab / 2 to v_cg of both. The loop's
 energy sums are then sum lambda V^MD + sum (1 - lambda) V^CG, which for the symmetric form is
 sum_a [w_a V^MD_a + (1 - w_a) V^CG_a], the H-AdResS potential. Pairs of one molecule are not
 in the atom table (their bonds and WCA are the intramolecular potential, always on).
 
-The CG potential is the Morse potential cut at its minimum and shifted, U = eps (1 - e^{-alpha
-(r - r_min)})^2 for r < r_min (the ESPResSo++ tetrahedral-liquid example's CG interaction:
-eps = 0.105, alpha = 2.4, r_min = rc = 2.31).
 """
 from __future__ import annotations
 
@@ -28,6 +25,7 @@ from numba import njit
 
 from couplet.solvers.particles.pairs import make_pair_loop
 
+from .cgtable import table_eval
 from .weight import mix
 
 
@@ -53,16 +51,15 @@ def atom_pair(i, j, dx, dy, dz, r2, data, par):
 @njit(inline="always")
 def bead_pair(i, j, dx, dy, dz, r2, data, par):
     ids, wmol, vcg = data
-    eps, alpha, rmin, symmetric = par
+    h, utab, ftab, symmetric = par
     ma = ids[i]
     mb = ids[j]
     lam = mix(wmol[ma], wmol[mb], symmetric)
     if lam >= 1.0:
         return 0.0, 0.0, 0.0, 0.0
     r = math.sqrt(r2)
-    ex = math.exp(-alpha * (r - rmin))
-    e = eps * (1.0 - ex) * (1.0 - ex)
-    fr = (1.0 - lam) * (-2.0 * eps * alpha * (1.0 - ex) * ex) / r
+    e, fm = table_eval(r, h, utab, ftab)
+    fr = (1.0 - lam) * fm / r
     vcg[ma] += 0.5 * e
     vcg[mb] += 0.5 * e
     return fr * dx, fr * dy, fr * dz, (1.0 - lam) * e
@@ -70,14 +67,6 @@ def bead_pair(i, j, dx, dy, dz, r2, data, par):
 
 atom_loop = make_pair_loop(atom_pair)
 bead_loop = make_pair_loop(bead_pair)
-
-
-def morse_np(r, eps, alpha, rmin):
-    """(U, -dU/dr) of the shifted Morse CG potential (numpy; zero beyond r_min)."""
-    r = np.asarray(r, float)
-    ex = np.exp(-alpha * (r - rmin))
-    inside = r < rmin
-    return np.where(inside, eps * (1 - ex) ** 2, 0.0), np.where(inside, -2 * eps * alpha * (1 - ex) * ex, 0.0)
 
 
 @njit(cache=True)

@@ -51,3 +51,35 @@ class SlabProfiles:
     def kT(self):
         """Per-bin kT = sum m v^2 / (3 N) of the atoms (the total momentum is zero)."""
         return self.ke2 / (3.0 * np.maximum(self.atoms, 1))
+
+
+class KTGuard:
+    """Stop a run whose temperature profile runs away (H-AdResS in NVE heating where its drift
+    force is unbalanced, a step too long for the hybrid forces): the kT of a bin, averaged over the
+    last `window` samples, off the target by more than `limit` (relative) raises StabilityError."""
+
+    def __init__(self, bins: int, target: float, limit: float, window: int, fix: str):
+        self.target, self.limit, self.window, self.fix = float(target), float(limit), int(window), fix
+        self.ke2 = np.zeros((self.window, bins))
+        self.atoms = np.zeros((self.window, bins))
+        self.k = 0
+
+    def add(self, prof: "SlabProfiles", atom_x, mass, v, step: int) -> None:
+        b = prof._bin(atom_x)
+        row = self.k % self.window
+        self.ke2[row] = np.bincount(b, weights=mass * (v ** 2).sum(1), minlength=prof.bins)
+        self.atoms[row] = np.bincount(b, minlength=prof.bins)
+        self.k += 1
+        if self.k < self.window:
+            return
+        kT = self.ke2.sum(0) / (3.0 * np.maximum(self.atoms.sum(0), 1))
+        dev = kT / self.target - 1.0
+        worst = int(np.argmax(np.abs(dev)))
+        if abs(dev[worst]) > self.limit:
+            from couplet.solvers.particles.health import StabilityError
+
+            raise StabilityError(
+                f"the temperature profile ran away at step {step}: kT = {kT[worst]:.3g} in the bin at"
+                f" x = {prof.centres[worst]:.3g} (mean of the last {self.window} samples) is"
+                f" {100 * dev[worst]:+.0f}% off params.T = {self.target:g}, beyond params.kT_limit ="
+                f" {self.limit:g}; {self.fix}")

@@ -25,19 +25,21 @@ from couplet.interface.errors import ConfigError
 from couplet.solvers.md.potentials import WCA_RC, lj_params
 
 from .build import TETRA_BONDS, tetra_liquid
+from .cgtable import CGTable
+from .config import cg_potential, thermoforce_table
 from .integrate import Integrator
-from .profiles import SlabProfiles
+from .profiles import KTGuard, SlabProfiles
 from .system import AdresSystem, Regions
 from .thermoforce import ThermoForce
 
 
-def build(p, seed: int):
-    """The AdresSystem and its integrator for Params p."""
+def build(p, seed: int, cg: CGTable | None = None):
+    """The AdresSystem and its integrator for Params p (cg: the CG potential, default the Morse one)."""
     rng = np.random.default_rng(seed)
     x, v = tetra_liquid(p.n_molecules, p.box, p.bond, p.T, rng)
+    cg = cg if cg is not None else CGTable.from_morse(p.cg_epsilon, p.cg_alpha, p.cg_rmin)
     system = AdresSystem(p.box, x, np.ones(len(x)), TETRA_BONDS, 4, Regions(p.centre, p.d_at, p.d_hy), p.form,
-                         lj_params(1.0, 1.0, WCA_RC, True), WCA_RC, (p.cg_epsilon, p.cg_alpha, p.cg_rmin),
-                         p.cg_rmin, (p.fene_k, p.fene_r0))
+                         lj_params(1.0, 1.0, WCA_RC, True), WCA_RC, cg, (p.fene_k, p.fene_r0))
     return system, Integrator(system, v, p.dt, p.T, p.gamma, rng)
 
 
@@ -47,6 +49,46 @@ def folded_density(offsets, half: float, width: float, area: float):
     counts = np.bincount(np.minimum((np.abs(offsets) / half * bins).astype(int), bins - 1), minlength=bins)
     centres = (np.arange(bins) + 0.5) * half / bins
     return centres, counts / (2.0 * area * half / bins)
+
+
+def calibrate(ctx, p, system, it, area: float, rho0: float) -> list:
+    """The thermodynamic force before production: read from params.tf_table, then (H-AdResS, params.fec)
+    one free-energy-compensation run, then params.tf_iterations density iterations, tf_time each
+    (Langevin). Returns the log: (kind, max |rho/rho0 - 1| folded in bins of bin_width / 2, max |dF|)."""
+    lo, hi = p.d_at - p.tf_pad, p.d_at + p.d_hy + p.tf_pad
+    if p.tf_table:
+        system.thermoforce = thermoforce_table(p, ctx.case.dir, str(ctx.case.file))
+    elif p.fec or p.tf_iterations:
+        system.thermoforce = ThermoForce(0.5 * p.box[0], lo, hi)
+    n_tf = int(round(p.tf_time / p.dt))
+    log = []
+    for k in range(int(p.fec) + p.tf_iterations):
+        offsets, dv = [], []
+
+        def sample(s):
+            if s.step_count % p.sample_every == 0:
+                off = system.offset()
+                offsets.append(off.copy())
+                hy = (system.w > 0) & (system.w < 1)
+                dv.append((np.abs(off[hy]), (system.v_md - system.v_cg)[hy]))
+            ctx.progress(ctx.run.t_equil, s.step_count)
+        it.run(n_tf, True, sample)
+        sc, dens = folded_density(np.concatenate(offsets), 0.5 * p.box[0], 0.5 * p.bin_width, area)
+        dens /= len(offsets)
+        dev = float(np.abs(dens / rho0 - 1).max())
+        if k == 0 and p.fec:
+            edges = np.linspace(p.d_at, p.d_at + p.d_hy, int(round(2 * p.d_hy)) + 1)
+            s_all = np.concatenate([d[0] for d in dv])
+            dv_all = np.concatenate([d[1] for d in dv])
+            idx = np.clip(np.digitize(s_all, edges) - 1, 0, len(edges) - 2)
+            mean = np.bincount(idx, dv_all, len(edges) - 1) / np.maximum(np.bincount(idx, minlength=len(edges) - 1), 1)
+            change, kind = system.thermoforce.add_fec(0.5 * (edges[1:] + edges[:-1]), mean, p.d_at, p.d_hy), "FEC"
+        else:
+            change, kind = system.thermoforce.update((sc, dens), p.tf_prefactor, p.tf_smooth), "TF"
+        log.append((kind, dev, change))
+        ctx.log.info("%s step %d: max |rho/rho0 - 1| (folded, width %g) = %.4f before it, max |dF| = %.4g",
+                     kind, k + 1, 0.5 * p.bin_width, dev, change)
+    return log
 
 
 def run(ctx) -> dict:
@@ -59,7 +101,7 @@ def run(ctx) -> dict:
         raise ConfigError(f"{ctx.case.file}: run.t_end = {t_end} must exceed run.t_equil = {t_equil}")
     n_equil = int(round(t_equil / p.dt))
     n_prod = int(round((t_end - t_equil) / p.dt))
-    system, it = build(p, ctx.run.seed)
+    system, it = build(p, ctx.run.seed, cg_potential(p, ctx.case.dir, str(ctx.case.file)))
     n_atoms, rho0 = system.n, p.n_molecules / np.prod(p.box)
     area = p.box[1] * p.box[2]
     ctx.log.info("%d molecules (%d atoms) in box %s, form %s, thermostat %s", system.n_mol, n_atoms,
@@ -68,32 +110,18 @@ def run(ctx) -> dict:
     langevin = p.thermostat == "langevin"
     it.run(n_equil, True, lambda k: ctx.progress(k.step_count * p.dt, k.step_count))
 
-    tf_log = []
-    if p.tf_iterations:
-        system.thermoforce = ThermoForce(0.5 * p.box[0], p.d_at - p.tf_pad, p.d_at + p.d_hy + p.tf_pad)
-        n_tf = int(round(p.tf_time / p.dt))
-        for k in range(p.tf_iterations):
-            acc = []
-
-            def sample(s):
-                if s.step_count % p.sample_every == 0:
-                    acc.append(system.offset().copy())
-                ctx.progress(t_equil, s.step_count)
-            it.run(n_tf, True, sample)
-            sc, dens = folded_density(np.concatenate(acc), 0.5 * p.box[0], 0.5 * p.bin_width, area)
-            dens /= len(acc)
-            change = system.thermoforce.update((sc, dens), p.tf_prefactor, p.tf_smooth)
-            tf_log.append((k, float(np.abs(dens / rho0 - 1).max()), change))
-            ctx.log.info("thermodynamic force iteration %d: max |rho/rho0 - 1| (folded, width %g) = %.4f,"
-                         " max |dF| = %.4g", k + 1, 0.5 * p.bin_width, tf_log[-1][1], change)
-
+    tf_log = calibrate(ctx, p, system, it, area, rho0)
     prof = SlabProfiles(p.box[0], p.bin_width, area)
     energy, atoms_used = [], []
     step0 = it.step_count
+    fix = ("reduce params.dt (0.004 is stable for the shipped liquid)" if langevin else
+           "reduce params.dt (0.004 is stable for the shipped liquid) or set params.thermostat = 'langevin'")
+    guard = KTGuard(prof.bins, p.T, p.kT_limit, 50, fix)
 
     def on_step(s):
         if s.step_count % p.sample_every == 0:
             prof.add(system.com_wrapped[:, 0], system.x[:, 0], system.mass, s.v)
+            guard.add(prof, system.x[:, 0], system.mass, s.v, n_equil + s.step_count - step0)
             energy.append((s.step_count, s.total_energy()))
             atoms_used.append(system.active["atoms"])
         ctx.progress(t_equil + (s.step_count - step0) * p.dt, n_equil + s.step_count - step0)
@@ -118,18 +146,20 @@ def run(ctx) -> dict:
         "n_molecules": system.n_mol, "steps": n_equil + n_prod, "production_wall_s": wall,
         "steps_per_s": n_prod / wall if wall > 0 else float("nan"),
     }
-    _write(ctx.out, prof, rho0, kT_mean, system.thermoforce, p, tf_log)
+    _write(ctx.out, prof, rho0, kT_mean, system.thermoforce, p, tf_log, metrics["density_deviation"])
     return metrics
 
 
-def _write(out, prof, rho0, kT_mean, tf, p, tf_log) -> None:
+def _write(out, prof, rho0, kT_mean, tf, p, tf_log, density_deviation) -> None:
     rho, kT = prof.density(), prof.kT()
     np.savetxt(out / "profiles.txt", np.column_stack([prof.centres, rho, rho / rho0, kT, prof.density_err()]),
                header=f"x rho rho/rho0 kT rho_err   (rho0 = {rho0:.6g}, <kT> = {kT_mean:.6g}, samples {prof.samples})")
     if tf is not None:
-        np.savetxt(out / "thermoforce.txt", np.column_stack([tf.s, tf.f, tf.phi]),
-                   header="s=|x-xc| F_th Phi   iterations: " + "; ".join(f"{k + 1}: dev {d:.4f} dF {c:.3g}"
-                                                                           for k, d, c in tf_log))
+        steps = "; ".join(f"{k + 1} {kind}: dev {d:.4f} dF {c:.3g}" for k, (kind, d, c) in enumerate(tf_log))
+        tf.save(out / "thermoforce.txt",
+                f"thermodynamic force, s = |x - xc|, form {p.form}, from params.tf_table = {p.tf_table!r} then"
+                f" steps (max |rho/rho0 - 1| folded, bins {0.5 * p.bin_width:g}, before each): {steps or 'none'};"
+                f" production density_deviation {density_deviation:.4f} (bins {p.bin_width:g})")
     if not p.plots:
         return
     import matplotlib

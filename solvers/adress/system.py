@@ -1,6 +1,6 @@
 """An AdResS box: molecules of n_per atoms, their centres of mass as CG beads, and the forces.
 
-    s = AdresSystem(box, x, mass, bonds, n_per, regions, form, atom_par, bead_par, fene)
+    s = AdresSystem(box, x, mass, bonds, n_per, regions, form, atom_par, atom_rc, cg_table, fene)
     s.forces()          # s.f [n_atoms, 3]; s.energy: intramolecular, atomistic and CG parts
 
 Two particle systems of the engine (couplet.solvers.particles) hold what the pair loops need this
@@ -38,7 +38,7 @@ class Regions:
 
 class AdresSystem:
     def __init__(self, box, x, mass, bonds, n_per: int, regions: Regions, form: str,
-                 atom_par: tuple, atom_rc: float, bead_par: tuple, bead_rc: float, fene: tuple):
+                 atom_par: tuple, atom_rc: float, cg, fene: tuple):
         self.box = np.asarray(box, float)
         self.x = np.array(x, float)
         self.mass = np.asarray(mass, float)
@@ -52,8 +52,9 @@ class AdresSystem:
         self.symmetric = form == "symmetric"
         self.atom_par = (*atom_par, self.symmetric)         # (c12, c6, e_shift)
         self.atom_rc = float(atom_rc)
-        self.bead_par = (*bead_par, self.symmetric)         # (eps, alpha, r_min)
-        self.bead_rc = float(bead_rc)
+        self.cg = cg                                        # the CG pair potential, a cgtable.CGTable
+        self.bead_par = (cg.h, cg.u, cg.f, self.symmetric)
+        self.bead_rc = cg.rc
         self.fene = fene                                    # (k, R0)
         periodic = (True, True, True)
         self.atoms = ParticleSystem(None, self.box, periodic, self.atom_rc)

@@ -6,6 +6,13 @@ differentiated); prefactor stands for 1 / (rho0^2 kappa_T) with rho the molecule
 (Fritsch et al. write M / (rho0^2 kappa_T) for the mass density; it is the same force). F_th acts along x, pointing away from
 the centre for F_th > 0, on molecules with s in [d_at - pad, d_at + d_hy + pad] (zero outside, the
 ends tapered by the smoothing). Its potential Phi(s) = -int_0^s F_th keeps the NVE energy defined.
+
+For H-AdResS the free-energy compensation (Potestio et al., PRL 110, 108301, 2013) is the first
+step: the mean drift force -<V^MD - V^CG>(s) dw/dX is cancelled by F_FEC(s) = <V^MD - V^CG>(s) dw/ds
+(`add_fec`, with the mean measured in the hybrid region; the Helmholtz form: Kirkwood's
+dF/dw = <V^MD - V^CG>_w); the thermodynamic-force iterations then remove what remains (the
+pressure difference between the two models, which the Gibbs form would hold).
+A converged table is saved with a case (`save`, columns s F_th Phi) and read back by `load`.
 """
 from __future__ import annotations
 
@@ -18,6 +25,36 @@ class ThermoForce:
         self.mask = (self.s >= lo) & (self.s <= hi)
         self.f = np.zeros_like(self.s)
         self.phi = np.zeros_like(self.s)
+
+    @classmethod
+    def load(cls, path, lo: float, hi: float) -> "ThermoForce":
+        """A table written by `save` (uniform s from 0); F_th stays zero outside [lo, hi]."""
+        data = np.loadtxt(path, ndmin=2)
+        if data.shape[1] != 3 or len(data) < 2 or abs(data[0, 0]) > 1e-12:
+            raise ValueError(f"{path}: a thermodynamic-force table has columns s F_th Phi from s = 0")
+        tf = cls(float(data[-1, 0]), lo, hi, float(data[1, 0] - data[0, 0]))
+        if len(tf.s) != len(data) or not np.allclose(tf.s, data[:, 0]):
+            raise ValueError(f"{path}: the s column must be uniform from 0")
+        tf.f = data[:, 1] * tf.mask
+        tf._integrate()
+        return tf
+
+    def save(self, path, header: str) -> None:
+        np.savetxt(path, np.column_stack([self.s, self.f, self.phi]), fmt="%.8g", header=header + "\ncolumns: s F_th Phi")
+
+    def _integrate(self) -> None:
+        self.phi = -np.concatenate([[0.0], np.cumsum(0.5 * (self.f[1:] + self.f[:-1]) * np.diff(self.s))])
+
+    def add_fec(self, s_centres, dv_mean, d_at: float, d_hy: float) -> float:
+        """Add F_FEC(s) = <V^MD - V^CG>(s) dw/ds over the hybrid ramp; returns max |F_FEC|."""
+        s = self.s
+        ramp = (s > d_at) & (s < d_at + d_hy)
+        th = 0.5 * np.pi * (s - d_at) / d_hy
+        dw_ds = -(0.5 * np.pi / d_hy) * 2.0 * np.cos(th) * np.sin(th)
+        df = np.where(ramp, np.interp(s, s_centres, dv_mean) * dw_ds, 0.0)
+        self.f += df
+        self._integrate()
+        return float(np.abs(df).max())
 
     def update(self, s_samples_density, prefactor: float, smooth: float) -> float:
         """One iteration from the folded density profile (s_centres, rho); returns max |Delta F|."""
@@ -32,7 +69,7 @@ class ThermoForce:
             rho_s = np.convolve(ext, g / g.sum(), mode="valid")
         df = -prefactor * np.gradient(rho_s, self.s) * self.mask
         self.f += df
-        self.phi = -np.concatenate([[0.0], np.cumsum(0.5 * (self.f[1:] + self.f[:-1]) * np.diff(self.s))])
+        self._integrate()
         return float(np.abs(df).max())
 
     def forces(self, s_signed):
