@@ -86,6 +86,10 @@ def test_no_atomistic_work_where_not_needed(liquid):
     h = make("symmetric", x)
     h.forces()
     assert 4 * np.count_nonzero(h.w > 0) < h.active["atoms"] < len(x)  # symmetric: plus a rim of w = 0
+    everywhere = AdresSystem(BOX, x, np.ones(len(x)), TETRA_BONDS, 4, Regions(10.0, 10.0, 3.0), "symmetric",
+                             lj_params(1.0, 1.0, WCA_RC, True), WCA_RC, MORSE, (30.0, 1.5))
+    everywhere.forces()                                               # all atomistic: no CG pair work at all
+    assert everywhere.active == {"atoms": len(x), "beads": 0} and everywhere.energy["cg"] == 0.0
 
 
 def test_hadress_forces_are_the_hamiltonian_gradient(liquid):

@@ -5,7 +5,8 @@ J. Chem. Phys. 123, 224106, 2005; the ESPResSo++ AdResS example): 4-atom molecul
 atoms of different molecules, FENE + WCA on the 6 bonds of a molecule, and one CG bead per
 molecule at its centre of mass with a tabulated pair potential (`cg_table`, e.g. from iterative
 Boltzmann inversion, ibi.py) or else a Morse potential cut at its minimum. The atomistic slab
-|x - xc| < d_at is flanked by hybrid ramps of width d_hy; the rest of the periodic box is CG.
+|x - xc| < d_at is flanked by hybrid ramps of width d_hy; the rest of the periodic box is CG
+(d_at >= box[0]/2: all atomistic, the full-MD reference at the same size).
 """
 from __future__ import annotations
 
@@ -59,9 +60,10 @@ class Params:
         require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
         require(self.d_at >= 0, "d_at", f"must be >= 0, got {self.d_at}")
         require(self.d_hy > 0, "d_hy", f"must be > 0 (w' is continuous only with a ramp), got {self.d_hy}")
-        require(2 * (self.d_at + self.d_hy) < self.box[0], "d_hy",
+        require(2 * (self.d_at + self.d_hy) < self.box[0] or self.all_atomistic, "d_hy",
                 f"the atomistic slab and its ramps (2 (d_at + d_hy) = {2 * (self.d_at + self.d_hy):g}) must leave"
-                f" a CG region inside box[0] = {self.box[0]:g}")
+                f" a CG region inside box[0] = {self.box[0]:g} (or d_at >= box[0] / 2: all atomistic, the full-MD"
+                " reference)")
         require(self.xc is None or 0 <= self.xc < self.box[0], "xc", f"must lie in [0, box[0]), got {self.xc}")
         require(0.7 < self.bond < self.fene_r0, "bond", f"must lie in (0.7, fene_r0), got {self.bond}")
         require(self.fene_k > 0 and self.fene_r0 > 0, "fene_k", "fene_k and fene_r0 must be > 0")
@@ -86,6 +88,11 @@ class Params:
     @property
     def n_molecules(self) -> int:
         return int(round(self.rho * self.box[0] * self.box[1] * self.box[2]))
+
+    @property
+    def all_atomistic(self) -> bool:
+        """d_at covers the box: every molecule atomistic (w = 1), the full-MD reference run."""
+        return self.d_at >= 0.5 * self.box[0]
 
     @property
     def centre(self) -> float:
@@ -123,7 +130,8 @@ def thermoforce_table(p: Params, case_dir, where: str):
     from .thermoforce import ThermoForce
 
     try:
-        return ThermoForce.load(Path(case_dir) / p.tf_table, p.d_at - p.tf_pad, p.d_at + p.d_hy + p.tf_pad)
+        return ThermoForce.load(Path(case_dir) / p.tf_table, p.d_at - p.tf_pad, p.d_at + p.d_hy + p.tf_pad,
+                                taper=p.tf_pad)
     except (OSError, ValueError) as e:
         raise ConfigError(f"{where}: params.tf_table = {p.tf_table!r}: {e}") from None
 

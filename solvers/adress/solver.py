@@ -1,19 +1,22 @@
 """The AdResS solver program: a tetrahedral liquid, atomistic in a slab, coarse-grained outside.
 
-Phases: [0, t_equil) Langevin equilibration (whatever the production thermostat); then, if
-tf_iterations > 0, that many thermodynamic-force iterations of tf_time each, with the Langevin
-thermostat whatever the production's (an update of F_th changes the Hamiltonian; NVE would carry
-the change as heat into the next iteration), not counted in t, each measuring the folded
-centre-of-mass density and updating F_th; then the production [t_equil, t_end) with the configured thermostat ("none": NVE, the
-H-AdResS Hamiltonian is conserved), sampling the density and temperature profiles along x.
+Phases: [0, t_equil) Langevin equilibration (whatever the production thermostat); then the
+calibration of the thermodynamic force (`calibrate`: params.tf_table, the H-AdResS free-energy
+compensation, tf_iterations density iterations, tf_time each, always Langevin: an update of F_th
+changes the Hamiltonian, and NVE would carry the change as heat), not counted in t; then the
+production [t_equil, t_end) with the configured thermostat ("none": NVE, the H-AdResS Hamiltonian
+is conserved), sampling the density and temperature profiles along x (a runaway temperature
+profile stops it, params.kT_limit).
 
 Metrics: density_deviation = max over bins of |rho - rho0| / rho0 (bins of bin_width along x,
 rho0 = N / V); density_err = the median over bins of the density's standard error / rho0 (10
 blocks); kT_deviation = max over bins of |kT - <kT>| / <kT> (atoms binned by x);
 at_density_excess = mean rho / rho0 - 1 over the bins inside the atomistic slab; energy_drift
 (NVE) = |dE/dt| per atom per 1000 steps from a linear fit; atom_fraction = mean share of the atoms
-that took part in atomistic pairs (the cost of the atomistic work against full MD).
-Output: profiles.txt, thermoforce.txt (s, F_th, when iterated), profiles.png.
+that took part in atomistic pairs (the cost of the atomistic work against full MD);
+tf_final_deviation = the calibration's last folded density deviation.
+Output: profiles.txt, thermoforce.txt (s, F_th, Phi and how it was made; a case can read it back as
+params.tf_table), profiles.png.
 """
 from __future__ import annotations
 
@@ -53,16 +56,20 @@ def folded_density(offsets, half: float, width: float, area: float):
 
 def calibrate(ctx, p, system, it, area: float, rho0: float) -> list:
     """The thermodynamic force before production: read from params.tf_table, then (H-AdResS, params.fec)
-    one free-energy-compensation run, then params.tf_iterations density iterations, tf_time each
-    (Langevin). Returns the log: (kind, max |rho/rho0 - 1| folded in bins of bin_width / 2, max |dF|)."""
+    one free-energy-compensation step, then params.tf_iterations density steps. Each step follows a
+    Langevin run of tf_time that measures the state it updates from, and one more run after the last
+    step relaxes the system under the final force (and measures it). Returns the log, one entry per
+    run: (the step that followed or "final", max |rho/rho0 - 1| folded in bins of bin_width, max |dF|).
+    The density update reads the folded profile in bins of bin_width / 2."""
     lo, hi = p.d_at - p.tf_pad, p.d_at + p.d_hy + p.tf_pad
     if p.tf_table:
         system.thermoforce = thermoforce_table(p, ctx.case.dir, str(ctx.case.file))
     elif p.fec or p.tf_iterations:
-        system.thermoforce = ThermoForce(0.5 * p.box[0], lo, hi)
+        system.thermoforce = ThermoForce(0.5 * p.box[0], lo, hi, taper=p.tf_pad)
+    steps = ["FEC"] * int(p.fec) + ["TF"] * p.tf_iterations
     n_tf = int(round(p.tf_time / p.dt))
     log = []
-    for k in range(int(p.fec) + p.tf_iterations):
+    for k, kind in enumerate(steps + ["final"] if steps else []):
         offsets, dv = [], []
 
         def sample(s):
@@ -73,22 +80,30 @@ def calibrate(ctx, p, system, it, area: float, rho0: float) -> list:
                 dv.append((np.abs(off[hy]), (system.v_md - system.v_cg)[hy]))
             ctx.progress(ctx.run.t_equil, s.step_count)
         it.run(n_tf, True, sample)
-        sc, dens = folded_density(np.concatenate(offsets), 0.5 * p.box[0], 0.5 * p.bin_width, area)
-        dens /= len(offsets)
-        dev = float(np.abs(dens / rho0 - 1).max())
-        if k == 0 and p.fec:
-            edges = np.linspace(p.d_at, p.d_at + p.d_hy, int(round(2 * p.d_hy)) + 1)
-            s_all = np.concatenate([d[0] for d in dv])
-            dv_all = np.concatenate([d[1] for d in dv])
-            idx = np.clip(np.digitize(s_all, edges) - 1, 0, len(edges) - 2)
-            mean = np.bincount(idx, dv_all, len(edges) - 1) / np.maximum(np.bincount(idx, minlength=len(edges) - 1), 1)
-            change, kind = system.thermoforce.add_fec(0.5 * (edges[1:] + edges[:-1]), mean, p.d_at, p.d_hy), "FEC"
-        else:
-            change, kind = system.thermoforce.update((sc, dens), p.tf_prefactor, p.tf_smooth), "TF"
+        every = np.concatenate(offsets)
+        dev = float(np.abs(folded_density(every, 0.5 * p.box[0], p.bin_width, area)[1] / (len(offsets) * rho0)
+                           - 1).max())
+        change = 0.0
+        if kind == "FEC":
+            sc, mean = _mean_by_distance(dv, p.d_at, p.d_at + p.d_hy, 0.5)
+            change = system.thermoforce.add_fec(sc, mean, p.d_at, p.d_hy)
+        elif kind == "TF":
+            sc, dens = folded_density(every, 0.5 * p.box[0], 0.5 * p.bin_width, area)
+            change = system.thermoforce.update((sc, dens / len(offsets)), p.tf_prefactor, p.tf_smooth)
         log.append((kind, dev, change))
-        ctx.log.info("%s step %d: max |rho/rho0 - 1| (folded, width %g) = %.4f before it, max |dF| = %.4g",
-                     kind, k + 1, 0.5 * p.bin_width, dev, change)
+        ctx.log.info("calibration run %d: max |rho/rho0 - 1| (folded, width %g) = %.4f, then %s (max |dF| = %.4g)",
+                     k + 1, p.bin_width, dev, kind, change)
     return log
+
+
+def _mean_by_distance(samples, lo: float, hi: float, width: float):
+    """(bin centres, mean value) of (distance, value) sample pairs in bins of width over [lo, hi]."""
+    edges = np.linspace(lo, hi, max(int(round((hi - lo) / width)), 1) + 1)
+    s = np.concatenate([d[0] for d in samples])
+    v = np.concatenate([d[1] for d in samples])
+    idx = np.clip(np.digitize(s, edges) - 1, 0, len(edges) - 2)
+    n = len(edges) - 1
+    return 0.5 * (edges[1:] + edges[:-1]), np.bincount(idx, v, n) / np.maximum(np.bincount(idx, minlength=n), 1)
 
 
 def run(ctx) -> dict:
@@ -142,7 +157,8 @@ def run(ctx) -> dict:
         "at_density_excess": float(rho[at_bins].mean() / rho0 - 1.0) if at_bins.any() else float("nan"),
         "energy_drift": abs(slope) * 1000 * p.dt if not langevin else float("nan"),
         "atom_fraction": float(np.mean(atoms_used)) / n_atoms if atoms_used else float("nan"),
-        "tf_iterations": len(tf_log),
+        "tf_iterations": sum(kind == "TF" for kind, _, _ in tf_log),
+        "tf_final_deviation": tf_log[-1][1] if tf_log else float("nan"),
         "n_molecules": system.n_mol, "steps": n_equil + n_prod, "production_wall_s": wall,
         "steps_per_s": n_prod / wall if wall > 0 else float("nan"),
     }
@@ -155,10 +171,12 @@ def _write(out, prof, rho0, kT_mean, tf, p, tf_log, density_deviation) -> None:
     np.savetxt(out / "profiles.txt", np.column_stack([prof.centres, rho, rho / rho0, kT, prof.density_err()]),
                header=f"x rho rho/rho0 kT rho_err   (rho0 = {rho0:.6g}, <kT> = {kT_mean:.6g}, samples {prof.samples})")
     if tf is not None:
-        steps = "; ".join(f"{k + 1} {kind}: dev {d:.4f} dF {c:.3g}" for k, (kind, d, c) in enumerate(tf_log))
+        steps = "; ".join(f"run {k + 1}: dev {d:.4f}, then {kind} dF {c:.3g}"
+                          for k, (kind, d, c) in enumerate(tf_log))
         tf.save(out / "thermoforce.txt",
                 f"thermodynamic force, s = |x - xc|, form {p.form}, from params.tf_table = {p.tf_table!r} then"
-                f" steps (max |rho/rho0 - 1| folded, bins {0.5 * p.bin_width:g}, before each): {steps or 'none'};"
+                f" Langevin runs of tf_time = {p.tf_time:g} (dev: max |rho/rho0 - 1| folded, bins {p.bin_width:g}):"
+                f" {steps or 'none'};"
                 f" production density_deviation {density_deviation:.4f} (bins {p.bin_width:g})")
     if not p.plots:
         return

@@ -99,7 +99,7 @@ class AdresSystem:
         edge_at = self.reg.d_at + self.reg.d_hy            # w > 0 inside this distance
         if self.symmetric:
             atom_mols = dist < edge_at + self.atom_rc + 2.0 * spread
-            bead_mols = dist > self.reg.d_at - self.bead_rc
+            bead_mols = (dist > self.reg.d_at - self.bead_rc) & (self.w < 1.0).any()   # none if all atomistic
         else:
             atom_mols = self.w > 0.0
             bead_mols = self.w < 1.0
