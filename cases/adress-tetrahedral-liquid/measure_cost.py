@@ -4,7 +4,7 @@
 
 Runs the case at its size (300 molecules, 30 x 10 x 10) with the atomistic slab d_at and ramps d_hy
 below, from all atomistic (d_at = 15: the full-MD reference, same box) down to a thin slab, each a
-short run (2 time units Langevin, 10 production), the variants alternated `repeat` times, and prints
+short run (10 time units Langevin, 10 production), the variants alternated `repeat` times, and prints
 the median production wall time per step, its ratio to full MD, and the measured share of atoms in
 the atomistic pair loop (atom_fraction) next to the volume share with w > 0.
 """
@@ -22,13 +22,16 @@ VARIANTS = [(15.0, 5.0), (5.0, 5.0), (2.0, 3.0), (0.5, 2.0)]      # (d_at, d_hy)
 
 def run(d_at, d_hy, form, out):
     thermostat = "none" if form == "symmetric" else "langevin"
-    sets = ["run.t_equil=2.0", "run.t_end=12.0", f"domains.adress.params.d_at={d_at}",
+    sets = ["run.t_equil=10.0", "run.t_end=20.0", f"domains.adress.params.d_at={d_at}",
             f"domains.adress.params.d_hy={d_hy}", f'domains.adress.params.form="{form}"',
-            f'domains.adress.params.thermostat="{thermostat}"', "domains.adress.params.plots=false"]
-    cmd = [sys.executable, "-m", "couplet", "run", str(CASE), "--out", str(out)]
+            f'domains.adress.params.thermostat="{thermostat}"', "domains.adress.params.plots=false",
+            'domains.adress.params.tf_table=""']     # the shipped table is for d_at = d_hy = 5
+    cmd = [sys.executable, "-c", "from couplet.cli import main; main()", "run", str(CASE), "--out", str(out)]
     for s in sets:
         cmd += ["--set", s]
-    subprocess.run(cmd, check=True, capture_output=True)
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode:
+        sys.exit(f"{' '.join(cmd)} failed:\n{done.stdout[-2000:]}{done.stderr[-2000:]}")
     m = json.loads((Path(out) / "summary.json").read_text())["metrics"]
     return 1.0 / m["steps_per_s"], m["atom_fraction"]
 

@@ -55,16 +55,15 @@ def folded_density(offsets, half: float, width: float, area: float):
 
 
 def calibrate(ctx, p, system, it, area: float, rho0: float) -> list:
-    """The thermodynamic force before production: read from params.tf_table, then (H-AdResS, params.fec)
-    one free-energy-compensation step, then params.tf_iterations density steps. Each step follows a
+    """The thermodynamic force before production: starting from params.tf_table (if set, the system has
+    it already) or zero, (H-AdResS, params.fec) one free-energy-compensation step, then
+    params.tf_iterations density steps. Each step follows a
     Langevin run of tf_time that measures the state it updates from, and one more run after the last
     step relaxes the system under the final force (and measures it). Returns the log, one entry per
     run: (the step that followed or "final", max |rho/rho0 - 1| folded in bins of bin_width, max |dF|).
     The density update reads the folded profile in bins of bin_width / 2."""
     lo, hi = p.d_at - p.tf_pad, p.d_at + p.d_hy + p.tf_pad
-    if p.tf_table:
-        system.thermoforce = thermoforce_table(p, ctx.case.dir, str(ctx.case.file))
-    elif p.fec or p.tf_iterations:
+    if system.thermoforce is None and (p.fec or p.tf_iterations):
         system.thermoforce = ThermoForce(0.5 * p.box[0], lo, hi, taper=p.tf_pad)
     steps = ["FEC"] * int(p.fec) + ["TF"] * p.tf_iterations
     n_tf = int(round(p.tf_time / p.dt))
@@ -121,6 +120,8 @@ def run(ctx) -> dict:
     area = p.box[1] * p.box[2]
     ctx.log.info("%d molecules (%d atoms) in box %s, form %s, thermostat %s", system.n_mol, n_atoms,
                  list(p.box), p.form, p.thermostat)
+    if p.tf_table:                          # the equilibration already feels a saved thermodynamic force
+        system.thermoforce = thermoforce_table(p, ctx.case.dir, str(ctx.case.file))
     ctx.started()
     langevin = p.thermostat == "langevin"
     it.run(n_equil, True, lambda k: ctx.progress(k.step_count * p.dt, k.step_count))
@@ -130,7 +131,8 @@ def run(ctx) -> dict:
     energy, atoms_used = [], []
     step0 = it.step_count
     fix = ("reduce params.dt (0.004 is stable for the shipped liquid)" if langevin else
-           "reduce params.dt (0.004 is stable for the shipped liquid) or set params.thermostat = 'langevin'")
+           "lengthen run.t_equil (the Langevin start; 10 relaxes the lattice), reduce params.dt (0.004 is"
+           " stable for the shipped liquid) or set params.thermostat = 'langevin'")
     guard = KTGuard(prof.bins, p.T, p.kT_limit, 50, fix)
 
     def on_step(s):

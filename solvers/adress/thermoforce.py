@@ -33,14 +33,17 @@ class ThermoForce:
 
     @classmethod
     def load(cls, path, lo: float, hi: float, taper: float = 0.0) -> "ThermoForce":
-        """A table written by `save` (uniform s from 0); F_th stays zero outside [lo, hi]."""
+        """A table written by `save` (uniform s from 0) whose F_th is zero outside [lo, hi]."""
         data = np.loadtxt(path, ndmin=2)
         if data.shape[1] != 3 or len(data) < 2 or abs(data[0, 0]) > 1e-12:
             raise ValueError(f"{path}: a thermodynamic-force table has columns s F_th Phi from s = 0")
         tf = cls(float(data[-1, 0]), lo, hi, float(data[1, 0] - data[0, 0]), taper)
         if len(tf.s) != len(data) or not np.allclose(tf.s, data[:, 0]):
             raise ValueError(f"{path}: the s column must be uniform from 0")
-        tf.f = data[:, 1] * tf.mask
+        if np.any(data[~tf.mask, 1] != 0.0):
+            raise ValueError(f"{path}: F_th is not zero outside s in [{lo:g}, {hi:g}] (d_at - tf_pad, d_at + d_hy +"
+                             " tf_pad): the table was made for another d_at, d_hy or tf_pad")
+        tf.f = data[:, 1].copy()
         tf._integrate()
         return tf
 
