@@ -14,7 +14,8 @@ blocks); kT_deviation = max over bins of |kT - <kT>| / <kT> (atoms binned by x);
 at_density_excess = mean rho / rho0 - 1 over the bins inside the atomistic slab; energy_drift
 (NVE) = |dE/dt| per atom per 1000 steps from a linear fit; atom_fraction = mean share of the atoms
 that took part in atomistic pairs (the cost of the atomistic work against full MD);
-tf_final_deviation = the calibration's last folded density deviation.
+tf_final_deviation = the calibration's last folded density deviation; atom_loop_ms_per_step and
+bead_loop_ms_per_step = the production's wall time in the atomistic and the CG pair loops per step.
 Output: profiles.txt, thermoforce.txt (s, F_th, Phi and how it was made; a case can read it back as
 params.tf_table), profiles.png.
 """
@@ -144,8 +145,10 @@ def run(ctx) -> dict:
         ctx.progress(t_equil + (s.step_count - step0) * p.dt, n_equil + s.step_count - step0)
 
     w0 = time.perf_counter()
+    loops0 = (system.atoms.pair_s, system.beads.pair_s)
     it.run(n_prod, langevin, on_step)
     wall = time.perf_counter() - w0
+    atom_loop_s, bead_loop_s = system.atoms.pair_s - loops0[0], system.beads.pair_s - loops0[1]
     rho, kT = prof.density(), prof.kT()
     kT_mean = float(prof.ke2.sum() / (3.0 * prof.atoms.sum()))
     at_bins = np.abs(prof.centres - p.centre) + 0.5 * p.bin_width <= p.d_at + 1e-9
@@ -163,6 +166,7 @@ def run(ctx) -> dict:
         "tf_final_deviation": tf_log[-1][1] if tf_log else float("nan"),
         "n_molecules": system.n_mol, "steps": n_equil + n_prod, "production_wall_s": wall,
         "steps_per_s": n_prod / wall if wall > 0 else float("nan"),
+        "atom_loop_ms_per_step": 1e3 * atom_loop_s / n_prod, "bead_loop_ms_per_step": 1e3 * bead_loop_s / n_prod,
     }
     _write(ctx.out, prof, rho0, kT_mean, system.thermoforce, p, tf_log, metrics["density_deviation"])
     return metrics
