@@ -1,4 +1,4 @@
-"""The `couplet` command: run, check, report and sweep."""
+"""The `couplet` command: run, check, report, sweep and replay."""
 from __future__ import annotations
 
 import argparse
@@ -36,6 +36,10 @@ def _parser() -> argparse.ArgumentParser:
                                 help="comma-separated hosts (env COUPLET_HOSTS)")
     report = sub.add_parser("report", help="write RUN/report.html: checks, cost per domain, figures")
     report.add_argument("run", help="the folder of a finished run (with summary.json)")
+    replay = sub.add_parser("replay", help="re-run one domain of a recorded run (run.record = true) alone")
+    replay.add_argument("run", help="the folder of a recorded run")
+    replay.add_argument("--domain", required=True)
+    replay.add_argument("--out", default=None, help="output folder (default: RUN/replay)")
     sweep = sub.add_parser("sweep", help="run a case for several values of one key; cost against error")
     sweep.add_argument("case")
     sweep.add_argument("--vary", required=True, metavar="KEY=v1,v2,...")
@@ -93,6 +97,16 @@ def main(argv: list[str] | None = None) -> int:
 
             print(f"wrote {write_report(args.run)}")
             return 0
+        if args.command == "replay":
+            from couplet.run.replay import replay
+
+            result = replay(args.run, args.domain, args.out)
+            for line in result["differences"]:
+                print(f"  {line}", file=sys.stderr)
+            verdict = "bit-identical to the recorded run" if result["identical"] else "DIFFERS from the recorded run"
+            print(f"replay of {args.domain!r} -> {result['out']}: {verdict}"
+                  f" ({len(result.get('datasets_compared', []))} datasets and the metrics compared)")
+            return 0 if result["identical"] else 1
         if args.command == "sweep":
             from couplet.run.sweep import sweep, table
 

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from . import record as rec
 from .errors import CouplingError, CouplingTimeout, PeerFinished, SamplingError
 from .frames import Frame, FrameLog
 from .geometry import Box, PeriodicBox, Span, spans_meet
@@ -460,8 +461,23 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _connect(scheme, domain, names, timeout, hub, rank, size, dims=None) -> dict[str, Endpoint]:
-    """Endpoints of the named interfaces; `dims` (name -> dim) must match the peer's at open."""
+    """Endpoints of the named interfaces; `dims` (name -> dim) must match the peer's at open.
+    COUPLET_RECORD / COUPLET_REPLAY in the environment record them or replay a recording (record.py)."""
     dims = dims or {}
+    record, replay = rec.from_environment()
+    if replay:                   # no peers: the recorded messages stand in for them
+        if hub is None:
+            from .transport import mpi
+
+            comm = mpi.split_by_domain(domain, timeout)
+            rank, size = comm.rank, comm.size
+        return rec.replay_endpoints(replay, domain, names, dims, rank, size)
+    if record:
+        return rec.recording(record, domain, _open(scheme, domain, names, timeout, hub, rank, size, dims), dims)
+    return _open(scheme, domain, names, timeout, hub, rank, size, dims)
+
+
+def _open(scheme, domain, names, timeout, hub, rank, size, dims) -> dict[str, Endpoint]:
     if scheme == "inproc" or hub is not None:
         if hub is None:
             raise ValueError("inproc:// interfaces need hub=Hub() (couplet.interface.transport.inproc.Hub)")

@@ -23,6 +23,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from couplet.interface.record import RECORD_ENV, REPLAY_ENV
 from couplet.solvers.common.rundir import RunDir
 
 from .case import Case, load_case
@@ -111,6 +112,9 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     say(" ".join(cmd))
     t0 = time.perf_counter()
     env.update(run.launch_environment())
+    env.pop(REPLAY_ENV, None)
+    if case.run.record:
+        env[RECORD_ENV] = str(run.record_dir.resolve())
     status, error = "ok", None
     with open(run.job_log, "w") as job_log:
         proc = subprocess.Popen(cmd, stdout=job_log, stderr=subprocess.STDOUT, env=env, start_new_session=True)

@@ -6,7 +6,7 @@ and builds only what it needs: its own solver's Params and the samplers of its o
 It never imports another solver, and no rank re-validates the whole case.
 
     {"format": FORMAT, "case": NAME, "file": CASE_TOML, "case_dir": DIR,
-     "run": {t_end, dt_comm, t_equil, seed, timeout},
+     "run": {t_end, dt_comm, t_equil, seed, timeout, record},
      "domains": {NAME: {"solver": ..., "ranks": R, "params": {...every default filled in...}}},
      "interfaces": {NAME: {"domains": [A, B], "dim": D, "fields": {F: {"from", "spatial", "temporal"}}}},
      ...}
@@ -39,6 +39,7 @@ class RunConfig:
     t_equil: float = 0.0            # equilibration time before measuring (particle cases)
     seed: int = 1
     timeout: float = 120.0          # seconds a fetch may wait for a peer before CouplingTimeout
+    record: bool = False            # log every frame each rank receives to RUN/record/ (couplet replay)
 
     def __post_init__(self):
         require(self.t_end > 0, "t_end", f"must be > 0, got {self.t_end}")

@@ -8,6 +8,8 @@
     RUN/DOMAIN/result.json          rank 0 at the end: steps, wall, start-up and coupling time, metrics
     RUN/DOMAIN/failed.rank<R>.txt   the traceback of a rank that died, written before it aborts the job
     RUN/DOMAIN/log.rank<R>.txt      each rank's log
+    RUN/record/DOMAIN.rank<R>.h5    with run.record = true: every message the rank received
+                                    (couplet.interface.record; `couplet replay RUN --domain D`)
 
 The launcher also puts COUPLET_LAUNCH_TIME (its time.time() when it started mpiexec) into the
 job's environment, so a program's start-up time counts its imports. The solver programs write
@@ -52,6 +54,10 @@ class RunDir:
     @property
     def multi_prog_file(self) -> Path:
         return self.path / self.MULTI_PROG
+
+    @property
+    def record_dir(self) -> Path:
+        return self.path / "record"
 
     def domain(self, name: str) -> Path:
         """RUN/DOMAIN: one domain's output folder (snapshots, plots, checkpoints go here too)."""
