@@ -26,6 +26,7 @@ from pathlib import Path
 from couplet.interface.record import RECORD_ENV, REPLAY_ENV
 from couplet.solvers.common.rundir import RunDir
 
+from .audit import interface_audits
 from .case import Case, load_case
 from .launchers import Launcher, multi_prog_text
 from .processes import domain_pids, who_died
@@ -150,6 +151,9 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
             for key, value in entry["metrics"].items():   # same-named metrics: the largest (errors) wins
                 metrics[key] = value if key not in metrics else max(metrics[key], value)
         domains[name] = entry
+    audits, audit_metrics, audit_problems = interface_audits(case, run)
+    metrics.update(audit_metrics)
+    warnings += audit_problems
     rc = proc.returncode
     if status == "ok":
         failed = run.failures()
@@ -178,7 +182,7 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     cpu = sum(d.get("cpu_s", 0.0) for d in domains.values())
     summary = {"case": case.name, "status": status, "wall_s": wall, "cpu_s": cpu, "warnings": warnings,
                "domains": domains, "metrics": metrics,
-               "checks": checks, "check_errors": missing, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
+               "audits": audits, "checks": checks, "check_errors": missing, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
     run.write_json(run.summary_file, summary, indent=1, default=str)
     summary["out"] = str(run.path)
     return summary

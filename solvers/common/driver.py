@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from .audit import Audit
 from .resolved import FieldConfig, InterfaceConfig, ResolvedCase, RunConfig
 from .rundir import RunDir
 
@@ -41,6 +42,7 @@ class Context:
     t_started: float | None = None
     steps: int = 0
     warnings: list = field(default_factory=list)   # messages for summary.json (rank 0's)
+    ledger: Audit = field(default_factory=Audit)    # conservation audit (audit.py), written at the end
     _last_progress: float = 0.0
 
     @property
@@ -80,6 +82,11 @@ class Context:
         if self.case.domain(domain).solver != self.case.domain(self.domain).solver:
             return None
         return self.case.params(domain, type(self.params))
+
+    def audit(self, interface: str, quantity: str, t: float, out: float) -> None:
+        """`out` of `quantity` left this domain through `interface` in the interval ending at t
+        (negative: it came in); the launcher pairs both sides into summary.json's audits."""
+        self.ledger.add(interface, quantity, t, out)
 
     def warn(self, message: str) -> None:
         """A problem the run survives but the user must see: logged, kept for result.json."""
@@ -152,6 +159,7 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     coupling = sum(u.coupling_seconds for u in unifaces.values())
     coupling = comm.allreduce(coupling, op=MPI.MAX)
     cpu = comm.allreduce(time.process_time())       # the domain's core-seconds, all ranks
+    ctx.ledger.write(out, comm)
     if comm.rank == 0:
         ctx.progress(case.run.t_end, ctx.steps, force=True)
         result = {"solver": case.domains[args.domain].solver, "ranks": comm.size, "steps": ctx.steps,

@@ -59,6 +59,7 @@ def run(ctx) -> dict:
     links = _links(ctx, wired, sides, np.array([solver.x[0], solver.x[-1]]))
     ctx.started()
     t = 0.0
+    heat_out = np.zeros(len(links))
     for n in range(steps):
         tau = max(0.0, t - lag)
         for uniface, receives in links:
@@ -66,9 +67,18 @@ def run(ctx) -> dict:
                 i = ends[side]
                 u[i] = uniface.fetch(name, solver.x[i:i + 1, None], tau, field.spatial, field.temporal)[0]
                 uniface.forget(tau - 2 * max(lag, dt))
-        u = solver.step(u)
+        new = solver.step(u)
+        for k, (uniface, receives) in enumerate(links):    # heat out through the face beside each ghost node
+            for _, _, side in receives:
+                own, ghost = (1, 0) if side == 0 else (-2, -1)
+                face = new if p.scheme == "implicit" else u
+                heat_out[k] += p.D * dt / solver.dx * (face[own] - u[ghost])
+        u = new
         t = (n + 1) * dt
         if sched.exchange_after(n + 1):
+            for k, (uniface, _) in enumerate(links):       # one audit entry per coupling interval
+                ctx.audit(uniface.name, "heat", t, heat_out[k])
+            heat_out[:] = 0.0
             exchange(t)
         ctx.progress(t, n + 1)
     exact = analytic(solver.x, t, p.D, p.L)
