@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
 
             summary = run_case(args.case, args.out, args.overrides, launcher=_launcher(args))
             _report(summary)
-            code = {"ok": 0, "interrupted": 130}.get(summary["status"], 1)
+            code = {"ok": 0, "stopped": 0, "interrupted": 130}.get(summary["status"], 1)
             if code == 0 and args.strict:
                 failing = strict_failures(summary)
                 if failing:

@@ -65,6 +65,11 @@ class FrameLog:
         frames = self._frames[(field, iteration)][stamp]
         return [frames[p] for p in sorted(frames)]
 
+    def frames(self) -> list[Frame]:
+        """Every frame held, by field and iteration, stamp and peer."""
+        return [f for key in sorted(self._frames) for s in self._stamps[key] for _, f in
+                sorted(self._frames[key][s].items())]
+
     def forget(self, t: float, keep_latest: bool = False) -> None:
         """Drop frames stamped <= t (optionally keeping each field's latest stamp)."""
         for field, stamps in self._stamps.items():

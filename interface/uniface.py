@@ -420,6 +420,19 @@ class Uniface:
         """Drop received frames stamped <= t."""
         self._log.forget(self._time(t, self._where("forget")), keep_latest)
 
+    def checkpoint(self, t: float) -> dict:
+        """This interface's state at the coupling time t, right after commit(t), for a coupled restart
+        (waits until the peers committed t; state.py says what it holds)."""
+        from .state import capture
+
+        return capture(self, t)
+
+    def restore(self, state: dict) -> None:
+        """Continue from a checkpoint(t) state: call on the restarted job's fresh interface."""
+        from .state import restore
+
+        restore(self, state)
+
     @property
     def coupling_seconds(self) -> float:
         """Wall time spent inside this interface (push + commit + fetch, waits included)."""

@@ -5,7 +5,6 @@ from types import SimpleNamespace
 import pytest
 
 from couplet.run.audit import interface_audits
-from couplet.run.launch import run_case
 from couplet.solvers.common.audit import Audit
 from couplet.solvers.common.rundir import RunDir
 
@@ -57,17 +56,5 @@ def test_sides_that_audited_different_intervals_are_not_paired(tmp_path):
     assert audits == {} and metrics == {}
     assert "the sides audited different intervals" in problems[0]
 
-
-@pytest.mark.mpi
-def test_the_split_heat_flux_balances_exactly_and_a_lag_breaks_it(tmp_path):
-    summary = run_case("heat-1d-split", out=tmp_path / "exact", quiet=True, overrides=["run.t_end=0.01"])
-    assert summary["status"] == "ok", summary["error"]
-    heat = summary["audits"]["split"]["heat"]
-    assert heat["intervals"] == summary["domains"]["left"]["steps"] and heat["max_flux"] > 1e-6
-    assert heat["max_imbalance"] == 0.0 and summary["checks"]["audit_split_heat"]["pass"]
-    lagged = ["run.t_end=0.01", "run.dt_comm=0.0025"] + [
-        f'interfaces.split.fields.u_{s}.temporal={{kind = "linear"}}' for s in ("left", "right")]
-    summary = run_case("heat-1d-split", out=tmp_path / "lagged", quiet=True, overrides=lagged)
-    assert summary["status"] == "ok", summary["error"]
-    heat = summary["audits"]["split"]["heat"]
-    assert heat["intervals"] == 4 and heat["relative"] > 1e-3      # the lagged ghost values break the balance
+# Run through the launcher: tests/test_heat_cases.py (heat-1d-split's heat balances exactly) and
+# tests/test_restart.py (lagged ghosts break it), so no extra job runs here.

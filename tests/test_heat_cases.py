@@ -14,6 +14,8 @@ def test_default_case_split_equals_single_domain(tmp_path):
     assert summary["metrics"]["max_diff_vs_single_domain"] < 1e-12
     assert summary["metrics"]["l2_error_vs_analytic"] < 2e-4
     assert all(c["pass"] for c in summary["checks"].values())
+    heat = summary["audits"]["split"]["heat"]     # the heat through the split face, from both sides
+    assert heat["max_imbalance"] == 0.0 and heat["intervals"] == 512 and heat["max_flux"] > 1e-6
     written = json.loads((tmp_path / "summary.json").read_text())   # the schema README.md documents
     assert set(written) >= {"case", "status", "wall_s", "domains", "metrics", "config"}
     for dom in written["domains"].values():

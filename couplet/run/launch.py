@@ -144,7 +144,7 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         result = run.read_json(run.result_file(name))
         entry = {"solver": dom.solver, "ranks": dom.ranks}
         if result:
-            entry.update({k: result[k] for k in ("steps", "wall_s", "startup_s", "coupling_s", "cpu_s")
+            entry.update({k: result[k] for k in ("steps", "wall_s", "startup_s", "coupling_s", "cpu_s", "stopped_at")
                           if k in result})
             warnings += [f"{name}: {w}" for w in result.get("warnings", [])]
             entry["metrics"] = result.get("metrics", {})
@@ -177,6 +177,8 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         changed = check.overridden_by(case.overrides)
         if changed:                  # the reference does not hold for this run: neither pass nor fail
             checks[key].update({"pass": None, "note": f"not applicable to the overridden run (--set {changed})"})
+    if status == "ok" and all("stopped_at" in d for d in domains.values()):
+        status = "stopped"       # run.stop_at: ended after a checkpoint; continue it with run.restart
     missing = [f"metric {k!r} is listed in [metrics] of {case.file} but no domain reported it"
                for k in case.metrics if k not in metrics] if status == "ok" else []
     cpu = sum(d.get("cpu_s", 0.0) for d in domains.values())

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .audit import Audit
+from .checkpoint import Checkpoints, Stopped
 from .resolved import FieldConfig, InterfaceConfig, ResolvedCase, RunConfig
 from .rundir import RunDir
 
@@ -43,6 +44,7 @@ class Context:
     steps: int = 0
     warnings: list = field(default_factory=list)   # messages for summary.json (rank 0's)
     ledger: Audit = field(default_factory=Audit)    # conservation audit (audit.py), written at the end
+    checkpoints: Any = None      # coupled checkpoints and restart (checkpoint.Checkpoints)
     _last_progress: float = 0.0
 
     @property
@@ -143,9 +145,14 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     unifaces = create_unifaces(args.domain, list(interfaces), {n: i.dim for n, i in interfaces.items()},
                                case.run.timeout)
     ctx = Context(case, args.domain, params, interfaces, out, comm, unifaces, log, t_launch)
+    ctx.checkpoints = Checkpoints(ctx)
     log.info("domain %s: %d ranks, interfaces %s", args.domain, comm.size, sorted(unifaces))
+    stopped = None
     try:
         metrics = run(ctx) or {}
+    except Stopped as stop:      # run.stop_at: the checkpoint just written continues the job
+        metrics, stopped = {}, stop.t
+        log.info("domain %s: %s", args.domain, stop)
     except Exception:
         log.exception("domain %s rank %d failed", args.domain, comm.rank)
         raise
@@ -161,11 +168,11 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     cpu = comm.allreduce(time.process_time())       # the domain's core-seconds, all ranks
     ctx.ledger.write(out, comm)
     if comm.rank == 0:
-        ctx.progress(case.run.t_end, ctx.steps, force=True)
+        ctx.progress(case.run.t_end if stopped is None else stopped, ctx.steps, force=True)
         result = {"solver": case.domains[args.domain].solver, "ranks": comm.size, "steps": ctx.steps,
                   "wall_s": wall, "startup_s": (ctx.t_started or time.time()) - t_launch,
                   "coupling_s": coupling, "cpu_s": cpu, "metrics": {k: _plain(v) for k, v in metrics.items()},
-                  "warnings": ctx.warnings}
+                  "warnings": ctx.warnings, **({"stopped_at": stopped} if stopped is not None else {})}
         RunDir.write_json(run_dir.result_file(args.domain), result, indent=1)
     log.info("domain %s done in %.2f s", args.domain, wall)
 

@@ -6,7 +6,7 @@ and builds only what it needs: its own solver's Params and the samplers of its o
 It never imports another solver, and no rank re-validates the whole case.
 
     {"format": FORMAT, "case": NAME, "file": CASE_TOML, "case_dir": DIR,
-     "run": {t_end, dt_comm, t_equil, seed, timeout, record},
+     "run": {t_end, dt_comm, t_equil, seed, timeout, record, checkpoint_every, stop_at, restart},
      "domains": {NAME: {"solver": ..., "ranks": R, "params": {...every default filled in...}}},
      "interfaces": {NAME: {"domains": [A, B], "dim": D, "fields": {F: {"from", "spatial", "temporal"}}}},
      ...}
@@ -40,12 +40,19 @@ class RunConfig:
     seed: int = 1
     timeout: float = 120.0          # seconds a fetch may wait for a peer before CouplingTimeout
     record: bool = False            # log every frame each rank receives to RUN/record/ (couplet replay)
+    checkpoint_every: float | None = None   # coupled time between checkpoints (RUN/DOMAIN/checkpoint.rank<R>.h5)
+    stop_at: float | None = None    # end the job after the checkpoint at this time (continue it with restart)
+    restart: str | None = None      # a run folder whose checkpoints this job continues from
 
     def __post_init__(self):
         require(self.t_end > 0, "t_end", f"must be > 0, got {self.t_end}")
         require(self.dt_comm is None or self.dt_comm > 0, "dt_comm", f"must be > 0, got {self.dt_comm}")
         require(self.t_equil >= 0, "t_equil", f"must be >= 0, got {self.t_equil}")
         require(self.timeout > 0, "timeout", f"must be > 0 seconds, got {self.timeout}")
+        require(self.checkpoint_every is None or self.checkpoint_every > 0, "checkpoint_every",
+                f"must be > 0, got {self.checkpoint_every}")
+        require(self.stop_at is None or self.checkpoint_every is not None, "stop_at",
+                "needs run.checkpoint_every (the job stops after the checkpoint at stop_at)")
 
 
 @dataclass

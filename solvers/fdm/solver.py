@@ -55,12 +55,17 @@ def run(ctx) -> dict:
         for uniface in ctx.unifaces.values():
             uniface.commit(t)
 
-    exchange(0.0)
-    links = _links(ctx, wired, sides, np.array([solver.x[0], solver.x[-1]]))
+    resumed, n0 = ctx.checkpoints.load(), 0      # run.restart: interfaces restored, continue at t
+    if resumed is None:
+        t = 0.0
+        exchange(0.0)
+    else:
+        t, arrays, scalars = resumed
+        u, n0 = arrays["u"], scalars["n"]
+    links = _links(ctx, wired, sides, np.array([solver.x[0], solver.x[-1]]), t)
     ctx.started()
-    t = 0.0
     heat_out = np.zeros(len(links))
-    for n in range(steps):
+    for n in range(n0, steps):
         tau = max(0.0, t - lag)
         for uniface, receives in links:
             for name, field, side in receives:
@@ -81,6 +86,8 @@ def run(ctx) -> dict:
             heat_out[:] = 0.0
             exchange(t)
         ctx.progress(t, n + 1)
+        if sched.exchange_after(n + 1) and ctx.checkpoints.due(t):   # every interface committed t
+            ctx.checkpoints.write(t, {"u": u}, {"n": n + 1})
     exact = analytic(solver.x, t, p.D, p.L)
     own = slice(1, -1)   # interior nodes: the ones this domain computes
     err = u[own] - exact[own]
@@ -93,17 +100,17 @@ def run(ctx) -> dict:
             "dt": dt}
 
 
-def _links(ctx, wired, sides, x):
+def _links(ctx, wired, sides, x, t0: float = 0.0):
     """Per interface: (uniface, [(field, config, boundary node)] it receives).
 
     A received field (port u*) feeds the interface side whose boundary node lies inside the span of
-    the points the peer pushed at t = 0."""
+    the points the peer pushed at t0 (the start, or the checkpoint a restart continues from)."""
     open_sides = {node for node, bc in sides.values() if bc == "interface"}
     links = {}
     for w in wired:
         if w.port.direction != "receive":
             continue
-        pts = w.uniface.fetch_points(w.field, 0.0)[:, 0]
+        pts = w.uniface.fetch_points(w.field, t0)[:, 0]
         fed = [n for n in open_sides if pts.min() - 1e-9 <= x[n] <= pts.max() + 1e-9]
         if len(fed) != 1:
             raise ConfigError(f"{ctx.case.file}: interfaces.{w.uniface.name}.fields.{w.field}: data from"
