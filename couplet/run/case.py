@@ -27,6 +27,7 @@ from typing import Any
 import couplet.solvers
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.params import Where, as_dict, check_keys, did_you_mean, parse, require
+from couplet.solvers.common.checkpoint import check_run_features
 from couplet.solvers.common.ports import check_case
 from couplet.solvers.common.resolved import FORMAT, InterfaceConfig, RunConfig, parse_interface
 
@@ -211,6 +212,7 @@ def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = Non
     case = Case(name, file, run, domains, interfaces, metrics, raw, case_dir, tables, list(overrides or []))
     _check_holds_for(case, top)
     check_case(case, solver_configs(case))    # fields against the solvers' ports, then their check hooks
+    check_run_features(case)                  # checkpoints, adaptive dt_comm: only where a solver has them
     return case
 
 

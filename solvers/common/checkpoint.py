@@ -99,6 +99,24 @@ class Checkpoints:
         return t, arrays, meta["solver"]
 
 
+RUN_FEATURES = {"checkpoint_every": "coupled checkpoint", "restart": "coupled checkpoint",
+                "dt_comm_tol": "adaptive communication interval"}
+
+
+def check_run_features(case) -> None:
+    """At load: couplet's solvers that lack a coupled checkpoint or an adaptive interval refuse those
+    run keys, naming the domain (a third-party program is trusted to use ctx.checkpoints itself)."""
+    for key, what in RUN_FEATURES.items():
+        if getattr(case.run, key) is None:
+            continue
+        for name, dom in case.domains.items():
+            own = not dom.solver.endswith(".py") and "." not in dom.solver
+            heat1d = dom.solver == "fdm" and getattr(dom.params, "problem", None) == "heat1d"
+            if own and not heat1d:
+                raise ConfigError(f"{case.file}: run.{key}: domain {name!r} ({dom.solver}) has no {what};"
+                                  f" supported: the fdm solver's heat1d problem")
+
+
 def describe(path: Path) -> dict:
     """What a checkpoint file holds (for a person): time, steps, arrays, interfaces."""
     arrays, meta = load_checkpoint(path)

@@ -6,7 +6,8 @@ and builds only what it needs: its own solver's Params and the samplers of its o
 It never imports another solver, and no rank re-validates the whole case.
 
     {"format": FORMAT, "case": NAME, "file": CASE_TOML, "case_dir": DIR,
-     "run": {t_end, dt_comm, t_equil, seed, timeout, record, checkpoint_every, stop_at, restart},
+     "run": {t_end, dt_comm, t_equil, seed, timeout, record, dt_comm_tol, dt_comm_min,
+             checkpoint_every, stop_at, restart},
      "domains": {NAME: {"solver": ..., "ranks": R, "params": {...every default filled in...}}},
      "interfaces": {NAME: {"domains": [A, B], "dim": D, "fields": {F: {"from", "spatial", "temporal"}}}},
      ...}
@@ -40,6 +41,8 @@ class RunConfig:
     seed: int = 1
     timeout: float = 120.0          # seconds a fetch may wait for a peer before CouplingTimeout
     record: bool = False            # log every frame each rank receives to RUN/record/ (couplet replay)
+    dt_comm_tol: float | None = None    # adaptive dt_comm: the temporal error allowed (dt_comm the upper bound)
+    dt_comm_min: float | None = None    # adaptive dt_comm: the lower bound (default: one step)
     checkpoint_every: float | None = None   # coupled time between checkpoints (RUN/DOMAIN/checkpoint.rank<R>.h5)
     stop_at: float | None = None    # end the job after the checkpoint at this time (continue it with restart)
     restart: str | None = None      # a run folder whose checkpoints this job continues from
@@ -49,6 +52,12 @@ class RunConfig:
         require(self.dt_comm is None or self.dt_comm > 0, "dt_comm", f"must be > 0, got {self.dt_comm}")
         require(self.t_equil >= 0, "t_equil", f"must be >= 0, got {self.t_equil}")
         require(self.timeout > 0, "timeout", f"must be > 0 seconds, got {self.timeout}")
+        require(self.dt_comm_tol is None or (self.dt_comm_tol > 0 and self.dt_comm is not None), "dt_comm_tol",
+                f"must be > 0 with run.dt_comm as the upper bound of the adaptive interval, got {self.dt_comm_tol}")
+        require(self.dt_comm_min is None or (self.dt_comm_tol is not None and 0 < self.dt_comm_min <= self.dt_comm),
+                "dt_comm_min", f"needs run.dt_comm_tol and 0 < dt_comm_min <= dt_comm, got {self.dt_comm_min}")
+        require(self.checkpoint_every is None or self.dt_comm_tol is None, "checkpoint_every",
+                "coupled checkpoints need the fixed run.dt_comm (the adaptive intervals of the sides differ)")
         require(self.checkpoint_every is None or self.checkpoint_every > 0, "checkpoint_every",
                 f"must be > 0, got {self.checkpoint_every}")
         require(self.stop_at is None or self.checkpoint_every is not None, "stop_at",

@@ -232,6 +232,13 @@ def check(case, domain: str) -> None:
         raise ConfigError(f"{where}.ranks: the {p.problem} FDM solver runs on 1 rank, got {dom.ranks}")
     if p.problem == "heat1d":
         heat1d_schedule(p, case.run, case.file, f"domains.{domain}.params.dt")
+        if case.run.dt_comm_tol is not None:      # the adaptive interval: the peers' latest data, extrapolated
+            for name, iface in case.interfaces.items():
+                for fname, fc in iface.fields.items():
+                    if domain in iface.domains and fc.source != domain and not fc.temporal.lagged:
+                        raise ConfigError(f"{case.file}: interfaces.{name}.fields.{fname}.temporal: run.dt_comm_tol"
+                                          f" (an adaptive interval) needs a sampler that reads the peer's latest"
+                                          f" data (kind = \"extrapolate\" or \"hold\"), got {fc.temporal!r}")
     elif p.problem == "heat2d":
         if case.run.dt_comm is not None:
             raise ConfigError(f"{case.file}: run.dt_comm: heat2d exchanges every step; remove run.dt_comm")

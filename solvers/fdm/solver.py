@@ -10,6 +10,8 @@ by the configured temporal sampler.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from couplet.interface.errors import ConfigError
@@ -36,7 +38,6 @@ def run(ctx) -> dict:
         return run_heat2d(ctx)
     sched = heat1d_schedule(p, ctx.run, ctx.case.file, f"domains.{ctx.domain}.params.dt")   # checked at load
     dt, steps = sched.dt, sched.steps
-    lag = 0.0 if ctx.run.dt_comm is None else ctx.run.dt_comm
     solver = Heat1D(p.x[0], p.x[1], p.nx, p.D, dt, p.scheme)
     u = analytic(solver.x, 0.0, p.D, p.L)
     sides = {"left": (0, p.left_bc), "right": (1, p.right_bc)}  # node 0: x[0], node 1: x[-1]
@@ -47,6 +48,14 @@ def run(ctx) -> dict:
     interior = solver.x[1:-1, None]
 
     wired = [w for ws in wire(ctx, ports(p)).values() for w in ws]
+    # with dt_comm the data lag by one interval, unless the samplers read the peer's latest data
+    # themselves (lagged samplers: Hold, Extrapolate); an adaptive interval needs those
+    lagged = all(w.config.temporal.lagged for w in wired if w.port.direction == "receive")
+    lag = 0.0 if ctx.run.dt_comm is None or lagged else ctx.run.dt_comm
+    window = max(lag, dt, ctx.run.dt_comm or 0.0)       # received frames older than 3 windows go
+    control = _controller(ctx, dt)
+    next_exchange = [0]                                  # the step after which the next exchange comes
+    exchanges = [0]
 
     def exchange(t: float) -> None:
         for w in wired:
@@ -54,6 +63,14 @@ def run(ctx) -> dict:
                 w.uniface.push(w.field, interior, u[1:-1])
         for uniface in ctx.unifaces.values():
             uniface.commit(t)
+        exchanges[0] += 1
+        if control is not None:
+            next_exchange[0] += max(1, round(control.next(t, u[1:-1]) / dt))
+
+    def exchange_after(step: int) -> bool:
+        if control is None:
+            return sched.exchange_after(step)
+        return step >= next_exchange[0] or step == steps      # both sides commit the end
 
     resumed, n0 = ctx.checkpoints.load(), 0      # run.restart: interfaces restored, continue at t
     if resumed is None:
@@ -71,7 +88,7 @@ def run(ctx) -> dict:
             for name, field, side in receives:
                 i = ends[side]
                 u[i] = uniface.fetch(name, solver.x[i:i + 1, None], tau, field.spatial, field.temporal)[0]
-                uniface.forget(tau - 2 * max(lag, dt))
+                uniface.forget(tau - 3 * window)
         new = solver.step(u)
         for k, (uniface, receives) in enumerate(links):    # heat out through the face beside each ghost node
             for _, _, side in receives:
@@ -80,13 +97,16 @@ def run(ctx) -> dict:
                 heat_out[k] += p.D * dt / solver.dx * (face[own] - u[ghost])
         u = new
         t = (n + 1) * dt
-        if sched.exchange_after(n + 1):
-            for k, (uniface, _) in enumerate(links):       # one audit entry per coupling interval
-                ctx.audit(uniface.name, "heat", t, heat_out[k])
+        exchanged = exchange_after(n + 1)
+        if exchanged or control is not None:     # one audit entry per coupling interval (adaptive: per run.dt_comm)
+            key = t if control is None else ctx.run.dt_comm * math.ceil(t / ctx.run.dt_comm - 1e-9)
+            for k, (uniface, _) in enumerate(links):
+                ctx.audit(uniface.name, "heat", key, heat_out[k])
             heat_out[:] = 0.0
+        if exchanged:
             exchange(t)
         ctx.progress(t, n + 1)
-        if sched.exchange_after(n + 1) and ctx.checkpoints.due(t):   # every interface committed t
+        if exchanged and ctx.checkpoints.due(t):   # every interface committed t
             ctx.checkpoints.write(t, {"u": u}, {"n": n + 1})
     exact = analytic(solver.x, t, p.D, p.L)
     own = slice(1, -1)   # interior nodes: the ones this domain computes
@@ -97,7 +117,18 @@ def run(ctx) -> dict:
     return {"l2_error_vs_analytic": float(np.sqrt(p.dx * np.sum(err**2))),
             "max_error_vs_analytic": float(np.max(np.abs(err))),
             "max_diff_vs_single_domain": float(np.max(np.abs(u[own] - ref))),
-            "dt": dt}
+            "dt": dt, "exchanges": exchanges[0]}
+
+
+def _controller(ctx, dt: float):
+    """The adaptive interval of run.dt_comm_tol (None: the fixed run.dt_comm or every step); the
+    received fields' samplers extrapolate the peer's latest data (config.check, at load)."""
+    from couplet.interface.adaptive import IntervalController
+
+    run = ctx.run
+    if run.dt_comm_tol is None:
+        return None
+    return IntervalController(run.dt_comm_tol, max(run.dt_comm_min or dt, dt), run.dt_comm)
 
 
 def _links(ctx, wired, sides, x, t0: float = 0.0):
