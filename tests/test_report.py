@@ -69,7 +69,7 @@ def test_report_lists_checks_cost_and_figures(tmp_path):
     cost = page.tables["cost"]
     assert cost[1] == ["a", "dpd", "2", "100", "10.00", "2.00", "2.00", "25 %"]   # 2 s of the 8 s after start-up
     assert cost[2][-1] == "no result"
-    assert page.images == ["scene_profile.png", "a/profile.png"]
+    assert page.images == ["scene_profile.png", "a/profile.png", "figures/b_profile.png"]   # b drew none
     assert (tmp_path / "scene_profile.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert set(profiles(RunDir(tmp_path), ["a", "b"])["profile"]) == {"a", "b"}
 
@@ -77,3 +77,24 @@ def test_report_lists_checks_cost_and_figures(tmp_path):
 def test_report_of_a_folder_without_summary_is_a_clear_error(tmp_path):
     with pytest.raises(ConfigError, match="no summary here"):
         write_report(tmp_path)
+
+
+@pytest.mark.mpi
+def test_the_report_of_a_real_run_shows_every_metric_domain_and_figure(tmp_path):
+    from couplet.run.launch import run_case
+
+    summary = run_case("heat-1d-split", out=tmp_path, quiet=True, overrides=["run.t_end=0.01"])
+    assert summary["status"] == "ok", summary["error"]
+    page = Page()
+    page.feed(write_report(tmp_path).read_text())
+    shown = {row[0]: row[1] for name in ("checks", "metrics") for row in page.tables.get(name, [])[1:]}
+    assert set(shown) == set(summary["metrics"]) | set(summary["checks"])
+    for key, value in summary["metrics"].items():               # every value as measured (6 digits)
+        assert shown[key] == (f"{value:.6g}" if isinstance(value, float) else str(value)), key
+    assert [row[0] for row in page.tables["cost"][1:]] == list(summary["domains"])
+    assert page.tables["audits"][1][:3] == ["split", "heat", str(summary["audits"]["split"]["heat"]["intervals"])]
+    assert "scene_profile.png" in page.images                   # every domain's profile on one axis
+    for domain in summary["domains"]:                           # and a figure of each domain
+        assert f"figures/{domain}_profile.png" in page.images
+    for src in page.images:                                     # every figure the page shows exists
+        assert (tmp_path / src).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", src

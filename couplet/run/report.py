@@ -2,11 +2,12 @@
 
 From RUN/summary.json: the status and error, each `[metrics]` check with its value, its reference
 (max / min / value with rtol, atol) and pass / FAIL (a listed metric nobody reported is missing),
-the other metrics, the cost per domain (wall, start-up, coupling time and the coupling share of the
-time after start-up), the whole coupled scene (every domain's 1D profiles from its fields.h5 on one
-axis per profile, overlaps shaded, references dashed: RUN/scene_<profile>.png) and, per domain, the PNG
-figures the domain wrote into RUN/<domain>/ (linked by relative path, so the page works where the run
-folder is copied).
+the other metrics, the conservation audits (per interface and quantity), the cost per domain (wall,
+start-up, coupling time and the coupling share of the time after start-up), the whole coupled scene
+(every domain's 1D profiles from its fields.h5 on one axis per profile, overlaps shaded, references
+dashed: RUN/scene_<profile>.png) and, per domain, the PNG figures the domain wrote into RUN/<domain>/,
+else its profiles drawn here (RUN/figures/<domain>_<profile>.png), linked by relative path, so the page
+works where the run folder is copied.
 """
 from __future__ import annotations
 
@@ -88,7 +89,36 @@ def scene_figures(run: RunDir, domains) -> list[Path]:
     return written
 
 
-def render(run: RunDir, summary: dict, scenes: list[Path] = ()) -> str:
+def domain_figures(run: RunDir, domains) -> dict[str, list[Path]]:
+    """For a domain that drew no PNG of its own: its 1D profiles, one figure per profile group,
+    RUN/figures/<domain>_<group>.png (references dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written: dict[str, list[Path]] = {}
+    for group, by_domain in profiles(run, domains).items():
+        for name, (axis, x, fields) in by_domain.items():
+            if any(run.domain(name).glob("*.png")):
+                continue
+            fig, ax = plt.subplots(figsize=(5, 3.5))
+            for field, values in fields.items():
+                ref = field.endswith(REFERENCE_SUFFIXES)
+                ax.plot(x, values, "--" if ref else "-", lw=1 if ref else 1.5, label=field)
+            ax.set_xlabel(axis)
+            ax.set_title(f"{name}: {group}")
+            ax.legend(fontsize=7)
+            fig.tight_layout()
+            path = run.path / "figures" / f"{name}_{group}.png"
+            path.parent.mkdir(exist_ok=True)
+            fig.savefig(path, dpi=100)
+            plt.close(fig)
+            written.setdefault(name, []).append(path)
+    return written
+
+
+def render(run: RunDir, summary: dict, scenes: list[Path] = (), drawn: dict | None = None) -> str:
     """The page as text."""
     esc = html.escape
     parts = [f"<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>{esc(summary['case'])}</title>"
@@ -108,6 +138,13 @@ def render(run: RunDir, summary: dict, scenes: list[Path] = ()) -> str:
     others = [[esc(k), _number(v)] for k, v in summary.get("metrics", {}).items() if k not in summary.get("checks", {})]
     if others:
         parts += ["<h2>Other metrics</h2>", _table(["metric", "value"], others, "metrics")]
+    audits = [[esc(i), esc(q), str(a["intervals"]), _number(a["max_imbalance"]), _number(a["total_imbalance"]),
+               _number(a["max_flux"]), _number(a["relative"])]
+              for i, by_q in summary.get("audits", {}).items() for q, a in by_q.items()]
+    if audits:
+        parts += ["<h2>Conservation audits</h2>",
+                  _table(["interface", "quantity", "intervals", "max imbalance", "total imbalance", "max flux",
+                          "relative"], audits, "audits")]
     rows = []
     for name, dom in summary["domains"].items():
         if "wall_s" not in dom:
@@ -125,7 +162,7 @@ def render(run: RunDir, summary: dict, scenes: list[Path] = ()) -> str:
         parts.append("<h3>the coupled scene</h3>" + "".join(
             f'<img src="{esc(p.relative_to(run.path).as_posix())}" alt="{esc(p.stem)}">' for p in scenes))
     for name in summary["domains"]:
-        pngs = sorted(run.domain(name).glob("*.png"))
+        pngs = sorted(run.domain(name).glob("*.png")) or (drawn or {}).get(name, [])
         parts.append(f"<h3>{esc(name)}</h3>")
         parts.append("".join(f'<img src="{esc(p.relative_to(run.path).as_posix())}" alt="{esc(p.stem)}">'
                              for p in pngs) or "<p>no figures</p>")
@@ -140,5 +177,6 @@ def write_report(run_dir: str | Path) -> Path:
     if summary is None:
         raise ConfigError(f"{run.summary_file}: no summary here; `couplet report` takes the folder of a finished run")
     out = run.path / "report.html"
-    RunDir.write_text(out, render(run, summary, scene_figures(run, summary["domains"])))
+    domains = summary["domains"]
+    RunDir.write_text(out, render(run, summary, scene_figures(run, domains), domain_figures(run, domains)))
     return out
