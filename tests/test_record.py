@@ -128,3 +128,16 @@ def test_heat_split_recorded_then_each_domain_replayed_alone(tmp_path):
     result = replay(changed, "right")
     assert not result["identical"]
     assert "replay diverged: interface 'split': message 1 to 'left' rank 0 (frame, t = 9.70874e-05) differs" in result["differences"][0]
+
+
+def test_compare_ignores_timings_but_not_physics(tmp_path):
+    from couplet.run.replay import compare
+
+    for name, (err, loop) in {"a": (0.5, 1.0), "b": (0.5, 2.0), "c": (0.25, 1.0)}.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "result.json").write_text(json.dumps(
+            {"steps": 3, "metrics": {"err": err, "loop_s": loop, "coupling_share": loop / 4}}))
+    same = compare(tmp_path / "a", tmp_path / "b")
+    assert same["identical"] and same["timings_skipped"] == ["coupling_share", "loop_s"]
+    other = compare(tmp_path / "a", tmp_path / "c")
+    assert other["differences"] == ["result.json metric err: recorded 0.5, replayed 0.25"]

@@ -3,8 +3,8 @@
 A run made with `run.record = true` holds RUN/record/DOMAIN.rank<R>.h5: every message each rank
 received (couplet.interface.record). Replay starts domain D's program by itself (its own ranks,
 no MPMD job, no peer) with COUPLET_REPLAY pointing there, writes its output to RUN/replay/D/ and
-compares it with the recorded run's: result.json's metrics and steps, and every dataset of every
-HDF5 file the domain wrote, bit for bit. What the program sends is compared with what its peers
+compares it with the recorded run's: result.json's steps and metrics (but timings: names ending in
+_s, _per_s, _share), and every dataset of every HDF5 file the domain wrote, bit for bit. What the program sends is compared with what its peers
 received as it runs (a difference stops it, naming the message).
 """
 from __future__ import annotations
@@ -70,9 +70,13 @@ def compare(recorded: Path, replayed: Path) -> dict:
     """Differences between two outputs of one domain: metrics, steps, and every HDF5 dataset's bytes."""
     diffs, checked = [], []
     a, b = RunDir.read_json(recorded / RunDir.RESULT) or {}, RunDir.read_json(replayed / RunDir.RESULT) or {}
-    for key in ("steps", "metrics"):
-        if a.get(key) != b.get(key):
-            diffs.append(f"result.json {key}: recorded {a.get(key)!r}, replayed {b.get(key)!r}")
+    if a.get("steps") != b.get("steps"):
+        diffs.append(f"result.json steps: recorded {a.get('steps')!r}, replayed {b.get('steps')!r}")
+    ma, mb = a.get("metrics", {}), b.get("metrics", {})
+    timings = sorted(k for k in set(ma) | set(mb) if _is_timing(k))
+    for key in sorted((set(ma) | set(mb)) - set(timings)):
+        if ma.get(key) != mb.get(key):
+            diffs.append(f"result.json metric {key}: recorded {ma.get(key)!r}, replayed {mb.get(key)!r}")
     for path in sorted(recorded.glob("*.h5")):
         other = replayed / path.name
         if not other.exists():
@@ -87,7 +91,14 @@ def compare(recorded: Path, replayed: Path) -> dict:
                 if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes():
                     diffs.append(f"{path.name}:{name}: not bit-identical")
                 checked.append(f"{path.name}:{name}")
-    return {"identical": not diffs, "differences": diffs, "datasets_compared": checked}
+    return {"identical": not diffs, "differences": diffs, "datasets_compared": checked, "timings_skipped": timings}
+
+
+TIMING_SUFFIXES = ("_s", "_per_s", "_share")    # seconds, rates and shares of time: not physics
+
+
+def _is_timing(metric: str) -> bool:
+    return metric.endswith(TIMING_SUFFIXES)
 
 
 def _datasets(f) -> list[str]:
