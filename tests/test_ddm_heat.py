@@ -3,6 +3,7 @@ import pytest
 
 from couplet.interface.errors import ConfigError
 from couplet.interface.algorithms import NotConverging
+from couplet.run.case import load_case
 from couplet.run.twin import run_inprocess
 
 pytest.importorskip("couplet.interface.algorithms")
@@ -67,3 +68,19 @@ def test_partitioned_heat_through_the_launcher(tmp_path):
     assert summary["status"] == "ok", summary.get("error")
     assert all(c["pass"] for c in summary["checks"].values())
     assert summary["metrics"]["max_error"] < 1e-11
+
+
+def test_the_dirichlet_neumann_heat_flux_balances_to_round_off_and_matches_the_exact_flux(tmp_path):
+    """Heat out of the Dirichlet side per window: -dt int kappa du/dx dy = -0.1 * 2 * 1 (u = 1 + x^2 + ...);
+    the Neumann side takes it in through its own boundary mass matrix."""
+    import json
+
+    from couplet.run.audit import interface_audits
+    from couplet.solvers.common.rundir import RunDir
+
+    heat(tmp_path)
+    book = json.loads((tmp_path / "dirichlet" / "audit.json").read_text())["gamma"]["heat"]
+    assert book["out"] == pytest.approx([-0.2] * 10, abs=1e-12)
+    audits, metrics, problems = interface_audits(load_case("partitioned-heat"), RunDir(tmp_path))
+    assert problems == [] and audits["gamma"]["heat"]["intervals"] == 10
+    assert audits["gamma"]["heat"]["max_imbalance"] < 1e-15

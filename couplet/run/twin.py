@@ -35,6 +35,9 @@ class _OneRank:
     def bcast(self, value, root=0):
         return value
 
+    def gather(self, value, root=0):
+        return [value]
+
     def Barrier(self):
         pass
 
@@ -68,6 +71,7 @@ def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, di
             ctx = context(case, name, out / name, unifaces)
             run = importlib.import_module(f"{dom.module}.solver").run
             results[name] = run(ctx) or {}
+            ctx.ledger.write(out / name, ctx.comm)        # RUN/DOMAIN/audit.json, as under couplet run
         except BaseException as exc:  # noqa: BLE001 -- reported below
             errors[name] = exc
         finally:

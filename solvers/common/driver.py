@@ -47,6 +47,10 @@ class Context:
     checkpoints: Any = None      # coupled checkpoints and restart (checkpoint.Checkpoints)
     _last_progress: float = 0.0
 
+    def __post_init__(self):
+        if self.checkpoints is None:
+            self.checkpoints = Checkpoints(self)
+
     @property
     def rank(self) -> int:
         return self.comm.rank
@@ -145,7 +149,6 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     unifaces = create_unifaces(args.domain, list(interfaces), {n: i.dim for n, i in interfaces.items()},
                                case.run.timeout)
     ctx = Context(case, args.domain, params, interfaces, out, comm, unifaces, log, t_launch)
-    ctx.checkpoints = Checkpoints(ctx)
     log.info("domain %s: %d ranks, interfaces %s", args.domain, comm.size, sorted(unifaces))
     stopped = None
     try:

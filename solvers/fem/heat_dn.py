@@ -59,6 +59,12 @@ class Participant:
         r = self.stepper.reaction(u1, self.u, self.t, {self.art: data})
         return self.disc.trace_flux(self.art, r)
 
+    def heat_out(self, flux: np.ndarray) -> float:
+        """Heat that left through the interface in one step, -dt int kappa du/dn ds, from the outward
+        flux density at the trace DOFs (int through the boundary mass matrix)."""
+        Mg = self.fem.boundary_mass(self.art)[self.trace_dofs][:, self.trace_dofs]
+        return -self.stepper.dt * float(np.sum(Mg @ flux))
+
     def error(self) -> float:
         return float(np.max(np.abs(self.u - self.fem.interpolate(self.exact, self.t)))) if self.exact else math.nan
 
@@ -105,7 +111,8 @@ def _dirichlet(ctx, link: Exchange, part: Participant, windows: int) -> dict:
         while True:
             k += 1
             u1 = part.solve(x)
-            link.push("heat_flux", part.trace_points, part.flux(u1, x))
+            q = part.flux(u1, x)
+            link.push("heat_flux", part.trace_points, q)
             link.push_scalar("converged", accepted)
             link.commit(t_w, k)
             fx = link.fetch("temperature", part.points, t_w, k)
@@ -116,6 +123,7 @@ def _dirichlet(ctx, link: Exchange, part: Participant, windows: int) -> dict:
         link.uniface.forget(part.t)               # the window before is done with
         iterations.append(monitor.iterations)
         part.u, part.t = u1, part.t + part.stepper.dt
+        ctx.audit(link.uniface.name, "heat", part.t, part.heat_out(q))     # the accepted window's flux
         x = fx.copy()
         accepted = 1.0
         max_error = max(max_error, part.error())
@@ -140,6 +148,7 @@ def _neumann(ctx, link: Exchange, part: Participant, windows: int) -> dict:
         accepted = link.scalar("converged", t, k) == 1.0
         if accepted and pending is not None:
             part.u, part.t = pending, part.t + part.stepper.dt
+            ctx.audit(link.uniface.name, "heat", part.t, part.heat_out(data))   # the flux it solved with
             cp.save()
             iterations.append(solves)
             solves = 0
