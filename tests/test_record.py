@@ -101,7 +101,11 @@ def test_replay_asking_for_more_than_was_recorded_fails_without_waiting(tmp_path
     _coupled(Hub(), {})
     monkeypatch.setenv(REPLAY_ENV, str(tmp_path))
     monkeypatch.delenv(RECORD_ENV)
-    with pytest.raises(ReplayDivergence, match=r"message 6 to 'a' rank 0 \(frame, t = 6\) differs .* \(a bye there\)"):
+    # where a polled b's closing bye in the recorded run, b's extra frame differs from it; where not, the
+    # frame goes unchecked and b's next fetch finds the recording at its end (or a's bye, if b polled it)
+    with pytest.raises(CouplingError, match=r"message 6 to 'a' rank 0 \(frame, t = 6\) differs .* \(a bye there\)|"
+                                            r"waits for data from 'a' after the last of the 6 recorded|"
+                                            r"domain 'a' rank 0 closed interface 'i' after its last commit at t = 5"):
         _b(Hub(), {}, steps=7)
     (tmp_path / "a.rank0.h5").unlink()           # without a's recording its sends go unchecked
     # b either polled a's closing bye in the recorded run (then it learns a finished) or did not
