@@ -78,7 +78,7 @@ def run(ctx) -> dict:
         exchange(0.0)
     else:
         t, arrays, scalars = resumed
-        u, n0 = arrays["u"], scalars["n"]
+        u, n0, exchanges[0] = arrays["u"], scalars["n"], scalars["exchanges"]
     links = _links(ctx, wired, sides, np.array([solver.x[0], solver.x[-1]]), t)
     ctx.started()
     heat_out = np.zeros(len(links))
@@ -107,7 +107,7 @@ def run(ctx) -> dict:
             exchange(t)
         ctx.progress(t, n + 1)
         if exchanged and ctx.checkpoints.due(t):   # every interface committed t
-            ctx.checkpoints.write(t, {"u": u}, {"n": n + 1})
+            ctx.checkpoints.write(t, {"u": u}, {"n": n + 1, "exchanges": exchanges[0]})
     exact = analytic(solver.x, t, p.D, p.L)
     own = slice(1, -1)   # interior nodes: the ones this domain computes
     err = u[own] - exact[own]
