@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from . import record as rec
 from .errors import CouplingError, CouplingTimeout, PeerFinished, SamplingError
 from .frames import Frame, FrameLog
 from .geometry import Box, PeriodicBox, Span, spans_meet
@@ -419,6 +420,19 @@ class Uniface:
         """Drop received frames stamped <= t."""
         self._log.forget(self._time(t, self._where("forget")), keep_latest)
 
+    def checkpoint(self, t: float) -> dict:
+        """This interface's state at the coupling time t, right after commit(t), for a coupled restart
+        (waits until the peers committed t; state.py says what it holds)."""
+        from .state import capture
+
+        return capture(self, t)
+
+    def restore(self, state: dict) -> None:
+        """Continue from a checkpoint(t) state: call on the restarted job's fresh interface."""
+        from .state import restore
+
+        restore(self, state)
+
     @property
     def coupling_seconds(self) -> float:
         """Wall time spent inside this interface (push + commit + fetch, waits included)."""
@@ -460,8 +474,23 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _connect(scheme, domain, names, timeout, hub, rank, size, dims=None) -> dict[str, Endpoint]:
-    """Endpoints of the named interfaces; `dims` (name -> dim) must match the peer's at open."""
+    """Endpoints of the named interfaces; `dims` (name -> dim) must match the peer's at open.
+    COUPLET_RECORD / COUPLET_REPLAY in the environment record them or replay a recording (record.py)."""
     dims = dims or {}
+    record, replay = rec.from_environment()
+    if replay:                   # no peers: the recorded messages stand in for them
+        if hub is None:
+            from .transport import mpi
+
+            comm = mpi.split_by_domain(domain, timeout)
+            rank, size = comm.rank, comm.size
+        return rec.replay_endpoints(replay, domain, names, dims, rank, size)
+    if record:
+        return rec.recording(record, domain, _open(scheme, domain, names, timeout, hub, rank, size, dims), dims)
+    return _open(scheme, domain, names, timeout, hub, rank, size, dims)
+
+
+def _open(scheme, domain, names, timeout, hub, rank, size, dims) -> dict[str, Endpoint]:
     if scheme == "inproc" or hub is not None:
         if hub is None:
             raise ValueError("inproc:// interfaces need hub=Hub() (couplet.interface.transport.inproc.Hub)")

@@ -23,8 +23,10 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from couplet.interface.record import RECORD_ENV, REPLAY_ENV
 from couplet.solvers.common.rundir import RunDir
 
+from .audit import interface_audits
 from .case import Case, load_case
 from .launchers import Launcher, multi_prog_text
 from .processes import domain_pids, who_died
@@ -111,6 +113,9 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
     say(" ".join(cmd))
     t0 = time.perf_counter()
     env.update(run.launch_environment())
+    env.pop(REPLAY_ENV, None)
+    if case.run.record:
+        env[RECORD_ENV] = str(run.record_dir.resolve())
     status, error = "ok", None
     with open(run.job_log, "w") as job_log:
         proc = subprocess.Popen(cmd, stdout=job_log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
@@ -139,13 +144,16 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         result = run.read_json(run.result_file(name))
         entry = {"solver": dom.solver, "ranks": dom.ranks}
         if result:
-            entry.update({k: result[k] for k in ("steps", "wall_s", "startup_s", "coupling_s", "cpu_s")
+            entry.update({k: result[k] for k in ("steps", "wall_s", "startup_s", "coupling_s", "cpu_s", "stopped_at")
                           if k in result})
             warnings += [f"{name}: {w}" for w in result.get("warnings", [])]
             entry["metrics"] = result.get("metrics", {})
             for key, value in entry["metrics"].items():   # same-named metrics: the largest (errors) wins
                 metrics[key] = value if key not in metrics else max(metrics[key], value)
         domains[name] = entry
+    audits, audit_metrics, audit_problems = interface_audits(case, run)
+    metrics.update(audit_metrics)
+    warnings += audit_problems
     rc = proc.returncode
     if status == "ok":
         failed = run.failures()
@@ -169,12 +177,14 @@ def run_case(case: Case | str | Path | None = None, out: str | Path | None = Non
         changed = check.overridden_by(case.overrides)
         if changed:                  # the reference does not hold for this run: neither pass nor fail
             checks[key].update({"pass": None, "note": f"not applicable to the overridden run (--set {changed})"})
+    if status == "ok" and all("stopped_at" in d for d in domains.values()):
+        status = "stopped"       # run.stop_at: ended after a checkpoint; continue it with run.restart
     missing = [f"metric {k!r} is listed in [metrics] of {case.file} but no domain reported it"
                for k in case.metrics if k not in metrics] if status == "ok" else []
     cpu = sum(d.get("cpu_s", 0.0) for d in domains.values())
     summary = {"case": case.name, "status": status, "wall_s": wall, "cpu_s": cpu, "warnings": warnings,
                "domains": domains, "metrics": metrics,
-               "checks": checks, "check_errors": missing, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
+               "audits": audits, "checks": checks, "check_errors": missing, "error": error, "command": cmd, "returncode": rc, "config": case.resolved()}
     run.write_json(run.summary_file, summary, indent=1, default=str)
     summary["out"] = str(run.path)
     return summary

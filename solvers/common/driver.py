@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from .audit import Audit
+from .checkpoint import Checkpoints, Stopped
 from .resolved import FieldConfig, InterfaceConfig, ResolvedCase, RunConfig
 from .rundir import RunDir
 
@@ -41,7 +43,13 @@ class Context:
     t_started: float | None = None
     steps: int = 0
     warnings: list = field(default_factory=list)   # messages for summary.json (rank 0's)
+    ledger: Audit = field(default_factory=Audit)    # conservation audit (audit.py), written at the end
+    checkpoints: Any = None      # coupled checkpoints and restart (checkpoint.Checkpoints)
     _last_progress: float = 0.0
+
+    def __post_init__(self):
+        if self.checkpoints is None:
+            self.checkpoints = Checkpoints(self)
 
     @property
     def rank(self) -> int:
@@ -80,6 +88,11 @@ class Context:
         if self.case.domain(domain).solver != self.case.domain(self.domain).solver:
             return None
         return self.case.params(domain, type(self.params))
+
+    def audit(self, interface: str, quantity: str, t: float, out: float) -> None:
+        """`out` of `quantity` left this domain through `interface` in the interval ending at t
+        (negative: it came in); the launcher pairs both sides into summary.json's audits."""
+        self.ledger.add(interface, quantity, t, out)
 
     def warn(self, message: str) -> None:
         """A problem the run survives but the user must see: logged, kept for result.json."""
@@ -137,8 +150,12 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
                                case.run.timeout)
     ctx = Context(case, args.domain, params, interfaces, out, comm, unifaces, log, t_launch)
     log.info("domain %s: %d ranks, interfaces %s", args.domain, comm.size, sorted(unifaces))
+    stopped = None
     try:
         metrics = run(ctx) or {}
+    except Stopped as stop:      # run.stop_at: the checkpoint just written continues the job
+        metrics, stopped = {}, stop.t
+        log.info("domain %s: %s", args.domain, stop)
     except Exception:
         log.exception("domain %s rank %d failed", args.domain, comm.rank)
         raise
@@ -152,12 +169,13 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     coupling = sum(u.coupling_seconds for u in unifaces.values())
     coupling = comm.allreduce(coupling, op=MPI.MAX)
     cpu = comm.allreduce(time.process_time())       # the domain's core-seconds, all ranks
+    ctx.ledger.write(out, comm)
     if comm.rank == 0:
-        ctx.progress(case.run.t_end, ctx.steps, force=True)
+        ctx.progress(case.run.t_end if stopped is None else stopped, ctx.steps, force=True)
         result = {"solver": case.domains[args.domain].solver, "ranks": comm.size, "steps": ctx.steps,
                   "wall_s": wall, "startup_s": (ctx.t_started or time.time()) - t_launch,
                   "coupling_s": coupling, "cpu_s": cpu, "metrics": {k: _plain(v) for k, v in metrics.items()},
-                  "warnings": ctx.warnings}
+                  "warnings": ctx.warnings, **({"stopped_at": stopped} if stopped is not None else {})}
         RunDir.write_json(run_dir.result_file(args.domain), result, indent=1)
     log.info("domain %s done in %.2f s", args.domain, wall)
 
