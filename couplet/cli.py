@@ -55,11 +55,12 @@ def main(argv: list[str] | None = None) -> int:
             from couplet.run.launch import build_command, programs, write_resolved
             from couplet.run.launchers import job_script, multi_prog_text
             from couplet.solvers.common.ports import describe
+            from couplet.solvers.common.units import describe_units
 
             case = load_case(args.case, args.overrides)
             launcher = _launcher(args)
             print(f"{case.file}: ok ({len(case.domains)} domains, {len(case.interfaces)} interfaces)")
-            print("\n".join(describe(case, solver_configs(case))))
+            print("\n".join(describe(case, solver_configs(case)) + describe_units(case, solver_configs(case))))
             config, run_dir = Path(args.out) / "case.json", Path(args.out)
             if args.resolve:
                 config = write_resolved(case, Path(args.resolve))

@@ -29,6 +29,7 @@ from couplet.interface.errors import ConfigError
 from couplet.solvers.common.params import Where, as_dict, check_keys, did_you_mean, parse, require
 from couplet.solvers.common.ports import check_case
 from couplet.solvers.common.resolved import FORMAT, InterfaceConfig, RunConfig, parse_interface
+from couplet.solvers.common.units import Reference, Units
 
 REPO_CASES = Path(__file__).resolve().parents[2] / "cases"
 SOLVERS_DIR = Path(couplet.solvers.__file__).resolve().parent
@@ -41,6 +42,7 @@ class DomainConfig:
     solver: str
     ranks: int = 1
     params: Any = field(default_factory=dict)   # the solver's Params instance once validated
+    units: Units = field(default_factory=Units)  # its own units in case units (solvers/common/units.py)
 
     def __post_init__(self):
         require(self.ranks >= 1, "ranks", f"must be >= 1, got {self.ranks}")
@@ -104,6 +106,7 @@ class Case:
     dir: Path = Path(".")                        # the case directory (scripts and data beside case.toml)
     tables: dict[str, Any] = field(default_factory=dict)   # case-wide [problem], [coupling], [mesh] (merged into domains)
     overrides: list[str] = field(default_factory=list)     # the --set KEY=VALUE texts applied
+    reference: Reference = field(default_factory=Reference)  # [reference]: length and velocity scales for Re
 
     def interfaces_of(self, domain: str) -> dict[str, InterfaceConfig]:
         return {n: i for n, i in self.interfaces.items() if domain in i.domains}
@@ -115,8 +118,10 @@ class Case:
         so a program rebuilds exactly the same Params from them without this module."""
         return {"format": FORMAT, "case": self.name, "file": self.file, "case_dir": str(self.dir.resolve()),
                 "run": as_dict(self.run), **self.tables,
-                "domains": {n: {"solver": d.solver, "ranks": d.ranks, "params": as_dict(d.params)}
+                "domains": {n: {"solver": d.solver, "ranks": d.ranks, "params": as_dict(d.params),
+                                **({"units": as_dict(d.units)} if d.units != Units() else {})}
                             for n, d in self.domains.items()},
+                **({"reference": as_dict(self.reference)} if self.reference != Reference() else {}),
                 "interfaces": self.raw.get("interfaces", {}),
                 "metrics": self.raw.get("metrics", {})}
 
@@ -195,7 +200,7 @@ def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = Non
     raw = apply_overrides(raw, overrides or [], file)
     top = Where(file)
     _refuse_unsupported_values(raw, top)
-    check_keys(raw, ["run", "domains", "interfaces", "metrics", *CASE_TABLES], top)
+    check_keys(raw, ["run", "domains", "interfaces", "metrics", "reference", *CASE_TABLES], top)
     for key in ("run", "domains"):
         if key not in raw:
             raise top.key(key).error("missing required table")
@@ -208,7 +213,9 @@ def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = Non
                   for n, t in raw.get("interfaces", {}).items()}
     metrics = {n: parse(MetricCheck, t, top.key("metrics").key(n)) for n, t in raw.get("metrics", {}).items()}
     tables = {k: raw[k] for k in CASE_TABLES if k in raw}
-    case = Case(name, file, run, domains, interfaces, metrics, raw, case_dir, tables, list(overrides or []))
+    reference = parse(Reference, raw.get("reference", {}), top.key("reference"))
+    case = Case(name, file, run, domains, interfaces, metrics, raw, case_dir, tables, list(overrides or []),
+                reference)
     _check_holds_for(case, top)
     check_case(case, solver_configs(case))    # fields against the solvers' ports, then their check hooks
     return case

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from couplet.interface import Hub, create_unifaces
 from couplet.interface.errors import PeerFinished
-from couplet.solvers.common.driver import Context
+from couplet.solvers.common.driver import Context, own_unifaces
 from couplet.solvers.common.resolved import ResolvedCase
 
 from .case import Case, load_case, solver_params_class
@@ -44,9 +44,12 @@ def context(case: Case, domain: str, out, unifaces: dict, comm=None, log=None) -
 
     `out` is the domain's output folder; `unifaces` its open interfaces; `comm` defaults to one rank."""
     resolved = ResolvedCase.from_data(json.loads(json.dumps(case.resolved())))   # as RUN/case.json has it
-    params = resolved.params(domain, solver_params_class(case.domains[domain].module))
-    return Context(resolved, domain, params, resolved.interfaces_of(domain), Path(out),
-                   comm if comm is not None else _OneRank(), unifaces, log or logging.getLogger(f"couplet.twin.{domain}"))
+    params_cls = solver_params_class(case.domains[domain].module)
+    params = resolved.params(domain, params_cls)
+    interfaces = resolved.interfaces_of(domain)
+    units, own = own_unifaces(resolved, domain, params_cls, params, interfaces, unifaces)
+    return Context(resolved, domain, params, interfaces, Path(out), comm if comm is not None else _OneRank(),
+                   own, log or logging.getLogger(f"couplet.twin.{domain}"), units=units)
 
 
 def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, dict]:

@@ -20,9 +20,12 @@ WALLS = ("u_bottom", "u_top")
 
 
 def channel_ports() -> list[Port]:
-    return [Port("u", "send", "the velocity profile u(y) at the grid points (y the last coordinate)"),
-            Port("u_bottom", "receive", "the bottom wall velocity, fetched at y = 0 each step (replaces u_bottom)"),
-            Port("u_top", "receive", "the top wall velocity, fetched at y = L each step (replaces u_top)")]
+    return [Port("u", "send", "the velocity profile u(y) at the grid points (y the last coordinate)",
+                 quantity="velocity"),
+            Port("u_bottom", "receive", "the bottom wall velocity, fetched at y = 0 each step (replaces u_bottom)",
+                 quantity="velocity"),
+            Port("u_top", "receive", "the top wall velocity, fetched at y = L each step (replaces u_top)",
+                 quantity="velocity")]
 
 
 def _points(y: np.ndarray, dim: int) -> np.ndarray:

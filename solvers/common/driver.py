@@ -23,6 +23,20 @@ from typing import Any, Callable
 
 from .resolved import FieldConfig, InterfaceConfig, ResolvedCase, RunConfig
 from .rundir import RunDir
+from .units import Units, scale_unifaces
+
+
+def own_unifaces(case: ResolvedCase, domain: str, params_cls, params, interfaces: dict, unifaces: dict):
+    """(units, unifaces seen in them): the domain's own units and its interfaces converting to case
+    units by its ports' quantities (the unifaces themselves where it has none)."""
+    import importlib
+
+    units = case.units(domain)
+    if units.identity:
+        return units, unifaces
+    config = importlib.import_module(params_cls.__module__) if params_cls is not None else None
+    ports = list(config.ports(params)) if config is not None and hasattr(config, "ports") else []
+    return units, scale_unifaces(unifaces, units, domain, ports, lambda name: interfaces[name].fields)
 
 
 @dataclass
@@ -38,6 +52,7 @@ class Context:
     unifaces: dict               # interface name -> Uniface, for every interface of this domain
     log: logging.Logger
     t_launch: float = field(default_factory=time.time)   # wall clock when the job was launched
+    units: Units = field(default_factory=Units)   # the domain's own units (the run and unifaces are in them)
     t_started: float | None = None
     steps: int = 0
     warnings: list = field(default_factory=list)   # messages for summary.json (rank 0's)
@@ -53,7 +68,8 @@ class Context:
 
     @property
     def run(self) -> RunConfig:
-        return self.case.run
+        """The [run] table in this domain's own time unit (the case's where it has none)."""
+        return self.case.run if self.units.identity else self.units.run(self.case.run)
 
     def fields(self, interface: str) -> dict[str, FieldConfig]:
         """The fields of one of this domain's interfaces with their configured samplers."""
@@ -100,7 +116,7 @@ class Context:
         if self.rank != 0 or (not force and now - self._last_progress < 0.5):
             return
         self._last_progress = now
-        info = {"t": float(t), "t_end": self.case.run.t_end, "steps": steps,
+        info = {"t": float(t), "t_end": self.run.t_end, "steps": steps,
                 "wall_s": now - self.t_launch, "startup_s": self.t_started - self.t_launch}
         RunDir.write_json(self.out / RunDir.PROGRESS, info)
 
@@ -135,7 +151,8 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     log = _logger(args.domain, run_dir.log_file(args.domain, comm.rank), comm.rank)
     unifaces = create_unifaces(args.domain, list(interfaces), {n: i.dim for n, i in interfaces.items()},
                                case.run.timeout)
-    ctx = Context(case, args.domain, params, interfaces, out, comm, unifaces, log, t_launch)
+    units, own = own_unifaces(case, args.domain, params_cls, params, interfaces, unifaces)
+    ctx = Context(case, args.domain, params, interfaces, out, comm, own, log, t_launch, units)
     log.info("domain %s: %d ranks, interfaces %s", args.domain, comm.size, sorted(unifaces))
     try:
         metrics = run(ctx) or {}
@@ -153,7 +170,7 @@ def main(run: Callable[[Context], dict], params_cls=None, argv: list[str] | None
     coupling = comm.allreduce(coupling, op=MPI.MAX)
     cpu = comm.allreduce(time.process_time())       # the domain's core-seconds, all ranks
     if comm.rank == 0:
-        ctx.progress(case.run.t_end, ctx.steps, force=True)
+        ctx.progress(ctx.run.t_end, ctx.steps, force=True)
         result = {"solver": case.domains[args.domain].solver, "ranks": comm.size, "steps": ctx.steps,
                   "wall_s": wall, "startup_s": (ctx.t_started or time.time()) - t_launch,
                   "coupling_s": coupling, "cpu_s": cpu, "metrics": {k: _plain(v) for k, v in metrics.items()},

@@ -13,6 +13,7 @@ is ever silently ignored. Third-party programs (a script, or a module without `p
 """
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 from dataclasses import dataclass
 
@@ -29,10 +30,16 @@ class Port:
     meaning: str         # one line: what the values are (and at which points)
     components: int = 1
     required: bool = False
+    quantity: str | tuple[str, ...] | None = None   # what converts it between units (solvers/common/units.py):
+                                                    # one name, or one per component; None: not convertible
 
     def __post_init__(self):
         if self.direction not in DIRECTIONS:
             raise ValueError(f"Port {self.name!r}: direction must be one of {DIRECTIONS}, got {self.direction!r}")
+        if self.quantity is not None:
+            from couplet.solvers.common.units import check_quantity
+
+            check_quantity(self.quantity, self.components, f"Port {self.name!r}")
 
     def matches(self, field: str) -> bool:
         return fnmatch.fnmatchcase(field, self.name)
@@ -40,7 +47,8 @@ class Port:
     def describe(self) -> str:
         comp = f", {self.components} components" if self.components != 1 else ""
         req = ", required" if self.required else ""
-        return f"{self.direction} {self.name}{comp}{req}: {self.meaning}"
+        qty = "" if self.quantity is None else f" [{self.quantity if isinstance(self.quantity, str) else ', '.join(self.quantity)}]"
+        return f"{self.direction} {self.name}{comp}{req}: {self.meaning}{qty}"
 
 
 def port_of(ports: list[Port], field: str, direction: str) -> Port | None:
@@ -116,9 +124,14 @@ def check_case(case, configs: dict) -> None:
             sends, receives = fields_of(case, name)
             check_ports(f"{case.file}: domain {name!r}", dom.solver, ports, list(sends), list(receives),
                         {**sends, **receives})
-    for name in case.domains:
+    from couplet.solvers.common.units import check_units
+
+    check_units(case, configs)
+    for name, dom in case.domains.items():
         if configs[name] is not None and hasattr(configs[name], "check"):
-            configs[name].check(case, name)
+            # the hook sees the run in the domain's own time unit, as its program will
+            own = case if dom.units.identity else dataclasses.replace(case, run=dom.units.run(case.run))
+            configs[name].check(own, name)
 
 
 def describe(case, configs: dict) -> list[str]:

@@ -7,7 +7,8 @@ It never imports another solver, and no rank re-validates the whole case.
 
     {"format": FORMAT, "case": NAME, "file": CASE_TOML, "case_dir": DIR,
      "run": {t_end, dt_comm, t_equil, seed, timeout},
-     "domains": {NAME: {"solver": ..., "ranks": R, "params": {...every default filled in...}}},
+     "domains": {NAME: {"solver": ..., "ranks": R, "params": {...every default filled in...},
+                        "units": {length, time, velocity, mass, origin, nu}  (only where given)}},
      "interfaces": {NAME: {"domains": [A, B], "dim": D, "fields": {F: {"from", "spatial", "temporal"}}}},
      ...}
 
@@ -101,6 +102,7 @@ class DomainEntry:
     solver: str
     ranks: int
     params: dict
+    units: dict | None = None      # [domains.D.units] as validated (solvers/common/units.py); None: case units
 
 
 @dataclass
@@ -138,7 +140,8 @@ class ResolvedCase:
         """Build from the plain data of a resolved case (what the launcher writes)."""
         where = Where(data["file"])
         run = parse(RunConfig, data["run"], where.key("run"))
-        domains = {n: DomainEntry(d["solver"], d["ranks"], d["params"]) for n, d in data["domains"].items()}
+        domains = {n: DomainEntry(d["solver"], d["ranks"], d["params"], d.get("units"))
+                   for n, d in data["domains"].items()}
         return cls(data["case"], data["file"], Path(data["case_dir"]), run, domains, data.get("interfaces", {}))
 
     def domain(self, name: str) -> DomainEntry:
@@ -152,6 +155,12 @@ class ResolvedCase:
         if params_cls is None:
             return table
         return parse(params_cls, table, Where(self.file).key("domains").key(domain).key("params"))
+
+    def units(self, domain: str):
+        """The domain's own units (couplet.solvers.common.units.Units; the identity where none given)."""
+        from .units import parse_units
+
+        return parse_units(self.domain(domain).units, Where(self.file).key("domains").key(domain).key("units"))
 
     def interfaces_of(self, domain: str) -> dict[str, InterfaceConfig]:
         """The interfaces that join `domain`, with their samplers built (no other interface is touched)."""

@@ -191,9 +191,20 @@ def ports(params: Params) -> list:
     if not params.hybrid:
         return []
     return [Port("u_particle", "send", "cell means of v_x over each dt_comm: [mean, standard error"
-                 " (-1 for the t = 0 snapshot), samples]", components=3),
-            Port("u_continuum", "receive", "the continuum's velocity at the constrained layer's edges", required=True),
-            Port("tau_continuum", "receive", "the continuum's shear stress at the truncation line (stress constraints)")]
+                 " (-1 for the t = 0 snapshot), samples]", components=3,
+                 quantity=("velocity", "velocity", "count")),
+            Port("u_continuum", "receive", "the continuum's velocity at the constrained layer's edges", required=True,
+                 quantity="velocity"),
+            Port("tau_continuum", "receive", "the continuum's shear stress at the truncation line (stress constraints)",
+                 quantity="stress")]
+
+
+SUPPORTS_UNITS = True     # runs in its own units under [domains.D.units] (solvers/common/units.py)
+
+
+def fluid_properties(params: Params) -> dict:
+    """The mass density its params give (its viscosity is measured, not an input: units.nu)."""
+    return {"rho": params.rho * params.mass}
 
 
 def schedule(p: Params, run, file: str, dt_key: str = "domains.DOMAIN.params.dt"):

@@ -149,24 +149,39 @@ class Params:
         return (self.x[1] - self.x[0]) / self.nx
 
 
+SUPPORTS_UNITS = True     # runs in its own units under [domains.D.units] where its ports have quantities
+
+
+def fluid_properties(params: Params) -> dict:
+    """The kinematic viscosity and mass density of the flow problems, in the domain's units."""
+    if params.problem == "channel":
+        return {"nu": params.channel.nu, "rho": params.channel.density}
+    if params.problem == "cavity":
+        return {"nu": params.cavity.nu}
+    return {}
+
+
 def ports(params: Params) -> list:
     """What each problem sends and receives (the sides that take a peer's values follow the params)."""
     from couplet.solvers.common.ports import Port
 
     if params.problem == "channel":
         if params.channel.bottom == "particles":     # the continuum part of a hybrid case (particle_channel.py)
-            return [Port("u_continuum", "send", "u at the grid points (the particle region's constraint data)"),
-                    Port("tau_continuum", "send", "shear stress density nu du/dy at the grid points"),
+            return [Port("u_continuum", "send", "u at the grid points (the particle region's constraint data)",
+                         quantity="velocity"),
+                    Port("tau_continuum", "send", "shear stress density nu du/dy at the grid points",
+                         quantity="stress"),
                     Port("u_particle", "receive", "the particle program's cell means of v_x: [mean, standard"
-                         " error (-1: none, the t = 0 snapshot), samples] per cell", components=3, required=True)]
+                         " error (-1: none, the t = 0 snapshot), samples] per cell", components=3, required=True,
+                         quantity=("velocity", "velocity", "count"))]
         from couplet.solvers.common.channel import channel_ports
 
         return channel_ports()
     if params.problem == "cavity":
         c = params.cavity
-        return [Port("velocity", "send", "(u, v) at the cell centres", components=2)] + [
+        return [Port("velocity", "send", "(u, v) at the cell centres", components=2, quantity="velocity")] + [
             Port(f"wall_{side}", "receive", f"(u, v) on the {side} wall at its normal- then tangential-value"
-                 " points (MACGrid.wall_points), each exchange", components=2, required=True)
+                 " points (MACGrid.wall_points), each exchange", components=2, required=True, quantity="velocity")
             for side in c.coupled]
     if params.problem == "heat2d":
         sides = params.heat2d.interface

@@ -114,6 +114,14 @@ class Params:
         return int(round(self.rho * self.volume))
 
 
+SUPPORTS_UNITS = True     # runs in its own units (sigma, tau, m) under [domains.D.units]
+
+
+def fluid_properties(params: Params) -> dict:
+    """The mass density its params give (m = 1; its viscosity is measured, not an input: units.nu)."""
+    return {"rho": params.rho}
+
+
 def ports(params: Params) -> list:
     """The MD program couples through no interface (yet): any interface field is refused at load."""
     return []

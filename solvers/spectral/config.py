@@ -32,6 +32,13 @@ class Params:
                 f"must lie in [0, L = {self.L}], got {self.probe}")
 
 
+SUPPORTS_UNITS = True     # runs in its own units under [domains.D.units] (solvers/common/units.py)
+
+
+def fluid_properties(params: Params) -> dict:
+    return {"nu": params.nu}
+
+
 def ports(params: Params) -> list:
     from couplet.solvers.common.channel import channel_ports
 
