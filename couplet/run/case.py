@@ -29,7 +29,8 @@ from couplet.interface.errors import ConfigError
 from couplet.solvers.common.params import Where, as_dict, check_keys, did_you_mean, parse, require
 from couplet.solvers.common.ports import check_case
 from couplet.solvers.common.resolved import FORMAT, InterfaceConfig, RunConfig, parse_interface
-from couplet.solvers.common.units import Reference, Units
+from couplet.solvers.common.reference import Reference, parse_reference
+from couplet.solvers.common.units import Units
 
 REPO_CASES = Path(__file__).resolve().parents[2] / "cases"
 SOLVERS_DIR = Path(couplet.solvers.__file__).resolve().parent
@@ -213,7 +214,11 @@ def from_dict(raw: dict, name: str, file: str, overrides: list[str] | None = Non
                   for n, t in raw.get("interfaces", {}).items()}
     metrics = {n: parse(MetricCheck, t, top.key("metrics").key(n)) for n, t in raw.get("metrics", {}).items()}
     tables = {k: raw[k] for k in CASE_TABLES if k in raw}
-    reference = parse(Reference, raw.get("reference", {}), top.key("reference"))
+    reference = parse_reference(raw.get("reference", {}), top.key("reference"))
+    for dom_name in (reference.profile.owned if reference.profile else {}):
+        if dom_name not in domains:
+            raise top.key("reference").key("profile").key("owned").key(dom_name).error(
+                f"unknown domain{did_you_mean(dom_name, domains)}; expected one of {sorted(domains)}")
     case = Case(name, file, run, domains, interfaces, metrics, raw, case_dir, tables, list(overrides or []),
                 reference)
     _check_holds_for(case, top)

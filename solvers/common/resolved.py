@@ -115,6 +115,14 @@ class ResolvedCase:
     run: RunConfig
     domains: dict[str, DomainEntry]
     interfaces: dict[str, dict]   # interface name -> its table, samplers as config tables
+    reference_table: dict = field(default_factory=dict)   # [reference] as validated (solvers/common/reference.py)
+
+    @property
+    def reference(self):
+        """The case's [reference] (scales for Re and errors, the steady profile), in case units."""
+        from .reference import parse_reference
+
+        return parse_reference(self.reference_table, Where(self.file).key("reference"))
 
     @classmethod
     def read(cls, path: str | Path) -> "ResolvedCase":
@@ -142,7 +150,8 @@ class ResolvedCase:
         run = parse(RunConfig, data["run"], where.key("run"))
         domains = {n: DomainEntry(d["solver"], d["ranks"], d["params"], d.get("units"))
                    for n, d in data["domains"].items()}
-        return cls(data["case"], data["file"], Path(data["case_dir"]), run, domains, data.get("interfaces", {}))
+        return cls(data["case"], data["file"], Path(data["case_dir"]), run, domains, data.get("interfaces", {}),
+                   data.get("reference", {}))
 
     def domain(self, name: str) -> DomainEntry:
         if name not in self.domains:

@@ -15,8 +15,8 @@ receives is converted at the interface by the quantity its port declares (veloci
 So the interface tables (sampler radii, temporal windows) and the case's [run] are in case units.
 A solver supports units only by saying so (`SUPPORTS_UNITS = True` in its config module) and by
 declaring a quantity on every port; any other program given a mapping is refused at load
-(`check_units`). `[reference]` (length, velocity, in case units) gives the Reynolds number that
-`couplet check` prints per domain.
+(`check_units`). `[reference]` (solvers/common/reference.py: length, velocity, in case units) gives
+the Reynolds number that `couplet check` prints per domain.
 """
 from __future__ import annotations
 
@@ -183,18 +183,6 @@ def describe_units(case, configs: dict) -> list[str]:
             parts.append(f"rho = {props['rho']:.6g} own = {props['rho'] * u.factor('mass_density'):.6g} case")
         lines.append("; ".join(parts))
     return lines
-
-
-@dataclass
-class Reference:
-    """The [reference] table: the case's length and velocity scales (case units), for Re."""
-
-    length: float | None = None
-    velocity: float | None = None
-
-    def __post_init__(self):
-        require(self.length is None or self.length > 0, "length", f"must be > 0, got {self.length}")
-        require(self.velocity is None or self.velocity > 0, "velocity", f"must be > 0, got {self.velocity}")
 
 
 class ScaledUniface:

@@ -28,6 +28,7 @@ from numba import njit
 
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.output import write_fields
+from couplet.solvers.common.reference import profile_metrics
 from couplet.solvers.particles.analysis import RDF, block_average
 from couplet.solvers.particles.boundaries import TruncationLine, dpd_conservative
 from couplet.solvers.particles.constraints import make_constraint
@@ -252,5 +253,6 @@ def run_hybrid(ctx) -> dict:
                "constraint_s": constraint_s[0],
                "particle_steps_per_s": steps * n_after / loop_s if loop_s > 0 else float("nan"),
                "wall_force_iterations": float(sim.walls.iterations), **extra}
+    metrics.update(profile_metrics(ctx, ex.centres, times, means))     # against the case's [reference.profile]
     log.info("dpd hybrid metrics: %s", metrics)
     return metrics

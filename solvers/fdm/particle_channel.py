@@ -28,6 +28,7 @@ import numpy as np
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.analytic import startup_channel
 from couplet.solvers.common.output import write_fields
+from couplet.solvers.common.reference import profile_metrics
 
 from .channel import Channel1D
 
@@ -126,6 +127,7 @@ def run_particle_channel(ctx) -> dict:
     metrics["max_mean_error"] = max(metrics[f"mean_error_{lab}"] for lab, _ in targets + [("steady", None)])
     metrics["t_end_nu_over_H2"] = t_end * c.nu / H ** 2
     metrics["steps_per_interval"] = float(per)
+    metrics.update(profile_metrics(ctx, y, dt_comm * np.arange(1, windows + 1), grid_means))   # [reference.profile]
     write_fields(ctx.out, {"profile": ("y", y, {"u": u}), "cells": ("y_cells", cells_y, {"u": cell_means[-1]})},
                  {"time": t_end})
     if ctx.rank == 0:

@@ -1,0 +1,84 @@
+"""Multi-domain channel cases against the case's [reference.profile] (solvers/common/reference.py):
+the profile metric in a domain's own units, the refusals, and the two-layer DPD | FDM Couette."""
+import json
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from couplet.interface.errors import ConfigError
+from couplet.run.case import from_dict, load_case
+from couplet.solvers.common.params import Where
+from couplet.solvers.common.reference import Reference, parse_reference, profile_metrics
+from couplet.solvers.common.units import Units
+
+PROFILE = {"velocity": 2.0, "profile": {"h": [2.0, 4.0], "eta": [1.0, 0.5], "u_top": 2.0,
+                                        "owned": {"low": [0.0, 2.0]}}}
+
+
+def fake_ctx(domain, units):
+    return SimpleNamespace(case=SimpleNamespace(reference=parse_reference(PROFILE, Where("x"))),
+                           units=units, domain=domain)
+
+
+def test_profile_metric_in_a_domains_own_units():
+    """tau = 2 / (2/1 + 4/0.5) = 0.2: u = 0.2 y below y = 2, 0.4 + 0.4 (y - 2) above. A domain of length
+    unit 2 and velocity unit 0.5 (origin 0) sees u_own = u / 0.5 at y_own = y / 2."""
+    units = Units(length=2.0, velocity=0.5)
+    y_case = np.linspace(0.0, 6.0, 13)
+    exact = np.where(y_case <= 2.0, 0.2 * y_case, 0.4 + 0.4 * (y_case - 2.0))
+    profiles = [exact / 0.5 + 1.0, exact / 0.5, exact / 0.5]          # a transient, then two steady intervals
+    m = profile_metrics(fake_ctx("high", units), y_case / 2.0, [1.0, 2.0, 3.0], profiles)
+    assert m["max_profile_error"] == pytest.approx(0.0, abs=1e-12)     # the last quarter (one interval) only
+    off = [p + 0.1 for p in profiles]                                   # 0.1 own = 0.05 case = 2.5 % of U
+    assert profile_metrics(fake_ctx("high", units), y_case / 2.0, [1, 2, 3], off)["profile_error_high"] == \
+        pytest.approx(0.025)
+    # "low" owns [0, 2] only: an error above y = 2 does not count there
+    bad = [np.where(y_case > 2.0, p + 10.0, p) for p in profiles]
+    assert profile_metrics(fake_ctx("low", units), y_case / 2.0, [1, 2, 3], bad)["max_profile_error"] == \
+        pytest.approx(0.0, abs=1e-12)
+    assert profile_metrics(SimpleNamespace(case=SimpleNamespace(reference=Reference()), units=units, domain="x"),
+                           y_case, [1.0], [exact]) == {}
+
+
+def test_reference_refusals():
+    base = {"run": {"t_end": 1.0}, "domains": {"c": {"solver": "spectral"}}}
+    with pytest.raises(ConfigError, match=r"reference.profile.owned.fdm: unknown domain"):
+        from_dict({**base, "reference": {"profile": {"h": [1.0], "eta": [1.0], "owned": {"fdm": [0.0, 1.0]}}}},
+                  "x", "x.toml")
+    with pytest.raises(ConfigError, match=r"reference.profile.h: h and eta need one value per layer"):
+        from_dict({**base, "reference": {"profile": {"h": [1.0, 2.0], "eta": [1.0]}}}, "x", "x.toml")
+    with pytest.raises(ConfigError, match=r"reference.velocity: must be > 0"):
+        from_dict({**base, "reference": {"velocity": -1.0}}, "x", "x.toml")
+
+
+MULTILAYER_REDUCED = ["domains.dpd.params.box=[6.0, 6.0, 6.0]", "domains.fdm.params.channel.y0=3.0",
+                      "run.t_end=576.0", "reference.profile.h=[3.0, 10.0]", "reference.profile.owned.dpd=[0.0, 3.0]",
+                      "reference.profile.owned.fdm=[3.0, 13.0]", "reference.length=13.0"]
+
+
+def test_multilayer_couette_case_loads_with_its_reference():
+    case = load_case("two-layer-couette-dpd-fdm")
+    p = case.reference.profile
+    tau = 2.0 / (8.0 / 0.876 + 10.0 / 0.438)
+    assert p.u(8.0) == pytest.approx(8.0 * tau / 0.876)
+    assert case.domains["fdm"].params.channel.nu * case.domains["fdm"].params.channel.density == \
+        pytest.approx(p.eta[1])
+    assert case.domains["dpd"].units.nu * case.domains["dpd"].params.rho == pytest.approx(p.eta[0])
+
+
+def test_multilayer_couette_reduced(tmp_path):
+    """DPD (eta 0.876) on [0, 3] + overlap to 5, FDM (eta 0.438) on [3, 13], U = 2, flux imposition:
+    the steady profile within 3 % of U of the two-layer reference in both domains (measured 0.7 %),
+    while the one-fluid series is 9 % off (the reference discriminates); density flat to 5 %."""
+    args = [sys.executable, "-m", "couplet.cli", "run", "two-layer-couette-dpd-fdm", "--out", str(tmp_path)]
+    for o in MULTILAYER_REDUCED:
+        args += ["--set", o]
+    subprocess.run(args, check=True, capture_output=True, timeout=600)
+    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    assert m["max_profile_error"] < 0.03
+    assert m["profile_error_dpd"] < 0.03 and m["profile_error_fdm"] < 0.03
+    assert m["mean_error_steady"] > 0.05          # the single-fluid start-up series misses the viscosity jump
+    assert m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
