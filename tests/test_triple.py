@@ -82,3 +82,28 @@ def test_multilayer_couette_reduced(tmp_path):
     assert m["profile_error_dpd"] < 0.03 and m["profile_error_fdm"] < 0.03
     assert m["mean_error_steady"] > 0.05          # the single-fluid start-up series misses the viscosity jump
     assert m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
+
+
+FDM_IN_OWN_UNITS = ["domains.fdm.units.length=2.0", "domains.fdm.units.time=4.0", "domains.fdm.units.mass=8.0",
+                    "domains.fdm.params.channel.y0=1.5", "domains.fdm.params.channel.L=5.0",
+                    "domains.fdm.params.channel.dt=0.018", "domains.fdm.params.channel.u_top=4.0"]
+TIMINGS = ("_s", "_per_s", "coupling_share", "cpu")
+
+
+def test_a_domain_in_its_own_units_gives_the_same_run(tmp_path):
+    """The FDM of the reduced two-layer case in units of length 2, time 4 and mass 8 (nu = 0.146 and
+    density 3 in them too; every conversion a power of two, so exact): its grid, steps and stress in
+    those units, and every metric of both programs bit-identical to the run in case units."""
+    short = [*MULTILAYER_REDUCED, "run.t_end=72.0", "coupling.t_equil=8.0"]
+    metrics = []
+    for extra in ([], FDM_IN_OWN_UNITS):
+        out = tmp_path / ("own" if extra else "case")
+        args = [sys.executable, "-m", "couplet.cli", "run", "two-layer-couette-dpd-fdm", "--out", str(out)]
+        for o in (*short, *extra):
+            args += ["--set", o]
+        subprocess.run(args, check=True, capture_output=True, timeout=600)
+        summary = json.loads((out / "summary.json").read_text())
+        metrics.append({k: v for k, v in summary["metrics"].items() if not any(t in k for t in TIMINGS)})
+    assert summary["config"]["domains"]["fdm"]["units"]["velocity"] == 0.5
+    assert metrics[0] == metrics[1]
+    assert len(metrics[0]) > 20 and metrics[0]["max_profile_error"] > 0
