@@ -167,3 +167,35 @@ nu = 0.292
     assert "nu = 1.25 own (params) = 1 case; Re = 2" in out.stdout       # 1.25 * 2^2 / 5 = 1
     assert "units d: case units; nu = 0.292 own (units.nu) = 0.292 case; Re = 6.84932" in out.stdout
     assert "rho = 3 own = 3 case" in out.stdout
+
+
+def test_scaled_uniface_converts_points_stamps_and_each_component():
+    """A domain of length 2, time 5, mass 3, origin 1 pushes [u, tau, count] at its point 0.5, stamp 2:
+    the case sees the point 2, stamp 10, [u 0.4, tau 3 / 50, count]; fetching back returns its own values.
+    A field with fewer columns than the port's quantities takes the first ones."""
+    from couplet.interface.spatial import Exact as ExactSampler
+    from couplet.interface.temporal import Exact as ExactTime
+    from couplet.solvers.common.units import ScaledUniface
+
+    hub, raw = Hub(), {}
+    opener = threading.Thread(target=lambda: raw.update(own=create_unifaces("own", ["i"], 1, 5.0, hub=hub)["i"]))
+    opener.start()
+    case_side = create_unifaces("case", ["i"], 1, 5.0, hub=hub)["i"]
+    opener.join(5.0)
+    units = Units(length=2.0, time=5.0, mass=3.0, origin=[1.0])
+    own = ScaledUniface(raw["own"], units, {"m": ("velocity", "stress", "count"), "u": ("velocity", "stress", "count")})
+    own.push("m", [[0.5]], [[1.0, 1.0, 7.0]])
+    own.push("u", [[0.5]], [1.0])
+    own.commit(2.0)
+    assert case_side.fetch_points("m", 10.0)[0, 0] == pytest.approx(2.0)
+    assert np.allclose(case_side.fetch_values("m", 10.0), [[0.4, 3.0 / 50.0, 7.0]])
+    assert np.allclose(case_side.fetch_values("u", 10.0), [0.4])
+    case_side.push("m", [[2.0]], [[0.4, 0.06, 7.0]])
+    case_side.commit(10.0)
+    got = own.fetch("m", [[0.5]], 2.0, ExactSampler(), ExactTime())
+    assert np.allclose(got, [[1.0, 1.0, 7.0]])
+    assert np.allclose(own.fetch_points("m", 2.0), [[0.5]])
+    with pytest.raises(ConfigError, match="field 'x' has no declared quantity"):
+        own.push("x", [[0.5]], [1.0])
+    for u in (raw["own"], case_side):
+        u.close()

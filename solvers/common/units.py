@@ -206,14 +206,22 @@ class ScaledUniface:
     def _t(self, t: float) -> float:
         return float(t) * self._units.time
 
+    def _columns(self, name, values) -> np.ndarray:
+        """The factors of the value columns: a field with fewer columns than its port's quantities takes
+        the first ones (a target port that takes a peer's [mean, sem, samples] or a continuum's u)."""
+        f = self._f(name)
+        k = values.shape[1] if np.ndim(values) == 2 else 1
+        if k > len(f):
+            raise ConfigError(f"interface {self.name!r}: field {name!r} has {k} components, its port declares"
+                              f" {len(f)} quantities")
+        return f[:k] if np.ndim(values) == 2 else f[0]
+
     def _values_out(self, name, values):
         v = np.asarray(values, dtype=float)
-        f = self._f(name)
-        return v * (f if v.ndim == 2 else f[0])
+        return v * self._columns(name, v)
 
     def _values_in(self, name, values):
-        f = self._f(name)
-        return values / (f if np.ndim(values) == 2 else f[0])
+        return values / self._columns(name, values)
 
     def push(self, name: str, points, values) -> None:
         pts = np.asarray(points, dtype=float)
