@@ -107,3 +107,16 @@ def test_a_domain_in_its_own_units_gives_the_same_run(tmp_path):
     assert summary["config"]["domains"]["fdm"]["units"]["velocity"] == 0.5
     assert metrics[0] == metrics[1]
     assert len(metrics[0]) > 20 and metrics[0]["max_profile_error"] > 0
+
+
+def test_two_layer_poiseuille_reduced(tmp_path):
+    """Body force g = 0.01 in both fluids, walls at rest, H = 13 (peak 1.171): the steady profile
+    within 5 % of the peak in both domains at this size (measured 2.9 %: one realisation of 540 fluid
+    particles, and the flux method's stress sits on the layer, 0.5 below the line where it is sampled)."""
+    args = [sys.executable, "-m", "couplet.cli", "run", "two-layer-poiseuille-dpd-fdm", "--out", str(tmp_path)]
+    for o in (*MULTILAYER_REDUCED, "reference.velocity=1.171"):
+        args += ["--set", o]
+    subprocess.run(args, check=True, capture_output=True, timeout=600)
+    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    assert m["max_profile_error"] < 0.05
+    assert m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
