@@ -40,6 +40,12 @@ SHORT = {
     "sph-perturbation": ["run.t_end=0.05"],
     "sph-cylinder-channel": ["run.t_end=0.01"],
     "sph-cylinder-channel-single": ["run.t_end=0.01"],
+    "hybrid-couette-dpd-fdm": ["run.t_end=72.0", "coupling.t_equil=20.0", "domains.dpd.params.box=[6.0, 6.0, 6.0]",
+                               "domains.fdm.params.channel.y0=3.0", "domains.fdm.params.channel.L=10.0",
+                               "domains.fdm.params.channel.ny=40", "domains.fdm.params.channel.windows=3"],
+    "hybrid-poiseuille-dpd-fdm": ["run.t_end=72.0", "coupling.t_equil=20.0", "domains.dpd.params.box=[6.0, 6.0, 6.0]",
+                                  "domains.fdm.params.channel.y0=3.0", "domains.fdm.params.channel.L=10.0",
+                                  "domains.fdm.params.channel.ny=40", "domains.fdm.params.channel.windows=3"],
 }
 # Keys that measure the machine, not the physics.
 TIMING = ("wall", "startup", "coupling", "cpu", "_s", "per_s", "seconds", "time_per")
@@ -58,9 +64,9 @@ def numbers(run_dir: Path) -> dict[str, float]:
     return {k: v for k, v in found.items() if not any(t in k for t in TIMING)}
 
 
-def run_case(couplet: str, cwd: Path, case: str, out: Path) -> dict | str:
+def run_case(couplet: str, cwd: Path, case: str, out: Path, extra=()) -> dict | str:
     cmd = [couplet, "run", str(cwd / "cases" / case), "--out", str(out)]
-    for item in SHORT.get(case, []):
+    for item in [*SHORT.get(case, []), *extra]:
         cmd += ["--set", item]
     proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
     if not (out / "summary.json").exists():
@@ -97,6 +103,8 @@ def main(argv=None) -> int:
     parser.add_argument("--rtol", type=float, default=1e-10, help="relative difference called round-off")
     parser.add_argument("--atol", type=float, default=1e-15, help="absolute difference called round-off")
     parser.add_argument("--json", default="", help="also write the comparison to this file")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="an override for both sides, after the short ones (repeatable)")
     args = parser.parse_args(argv)
 
     cases = args.cases.split(",") if args.cases else sorted(p.parent.name for p in ROOT.glob("cases/*/case.toml"))
@@ -109,8 +117,8 @@ def main(argv=None) -> int:
             if not (tmp / "old" / "cases" / case / "case.toml").exists():
                 print(f"{case}: new case (not in {args.ref})")
                 continue
-            old = run_case(old_couplet, tmp / "old", case, tmp / "runs-old" / case)
-            new = run_case(new_couplet, ROOT, case, tmp / "runs-new" / case)
+            old = run_case(old_couplet, tmp / "old", case, tmp / "runs-old" / case, args.set)
+            new = run_case(new_couplet, ROOT, case, tmp / "runs-new" / case, args.set)
             if isinstance(old, str) or isinstance(new, str):
                 bad += 1
                 print(f"{case}: FAILED  old: {old if isinstance(old, str) else 'ok'}  "

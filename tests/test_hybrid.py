@@ -175,10 +175,10 @@ def test_config_refusals():
         Params(box=(6.0, 2.5, 6.0), walls=True, coupling=CouplingParams(constraint="relaxation", layer=1.0))
     with pytest.raises(ConfigError, match="eps"):
         load_case("hybrid-couette-dpd-fdm", ["coupling.eps=1.5"])
-    case = load_case("hybrid-couette-dpd-fdm", ["coupling.eps=0.004"])
-    with pytest.raises(ConfigError, match="relaxation time"):
-        check_schedule(case.domains["dpd"].params, case.run.dt_comm, case.run.t_end)
-    assert check_schedule(load_case("hybrid-couette-dpd-fdm").domains["dpd"].params, 7.2, 7.2 * 10) == 180
+    with pytest.raises(ConfigError, match="relaxation time"):      # at load, i.e. at `couplet check`
+        load_case("hybrid-couette-dpd-fdm", ["coupling.eps=0.004"])
+    c = load_case("hybrid-couette-dpd-fdm").domains["dpd"].params.coupling
+    assert check_schedule(c, 0.04, 7.2, 7.2 * 10) == 180
 
 
 REDUCED = ["domains.dpd.params.box=[6.0, 6.0, 6.0]", "domains.fdm.params.channel.y0=3.0",
@@ -228,3 +228,56 @@ def test_hybrid_poiseuille_reduced_flux(tmp_path):
     subprocess.run(args, check=True, capture_output=True, timeout=600)
     m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
     assert m["flux_error"] < 0.02 and m["mean_error_steady"] < 0.05 and m["mass_mismatch"] == 0
+
+
+def test_bottom_truncation_line_and_layer_mirror_the_top():
+    """A bottom line (fluid above) is the top line's mirror image: reflection, F_w and the flux
+    constraint's force (-tau A, its ramp rising towards the line) of a scene mirrored about y = 2.5."""
+    from couplet.solvers.particles.boundaries import TruncationLine
+
+    r = np.linspace(0.0, 1.2, 121)
+    g = np.where(r < 0.3, 0.0, 1.0)
+    fr = dpd_conservative(r, 25.0)
+    top = TruncationLine(5.0, 1.0, 3.0, r, g, fr, side="top")
+    bottom = TruncationLine(0.0, 1.0, 3.0, r, g, fr, side="bottom")
+    sim_t, pt = _scene(layer=(4.0, 5.0))
+    sim_b, pb = _scene(layer=(4.0, 5.0))
+    pb.x[: pb.n, 1] = 5.0 - pt.x[: pt.n, 1]
+    pb.v[: pb.n, 1] = -pt.v[: pt.n, 1]
+    pt.x[:5, 1] = 5.0 + 0.1 * np.arange(1, 6)           # five beyond each line
+    pb.x[:5, 1] = -0.1 * np.arange(1, 6)
+    assert top.reflect(pt, 1) == bottom.reflect(pb, 1) == 5
+    np.testing.assert_allclose(pb.x[: pb.n, 1], 5.0 - pt.x[: pt.n, 1], atol=1e-12)
+    np.testing.assert_array_equal(pb.v[: pb.n, 1], -pt.v[: pt.n, 1])
+    pt.f[: pt.n] = 0.0
+    pb.f[: pb.n] = 0.0
+    top.apply(pt, 1)
+    bottom.apply(pb, 1)
+    assert np.abs(pt.f[: pt.n, 1]).max() > 1.0
+    np.testing.assert_allclose(pb.f[: pb.n, 1], -pt.f[: pt.n, 1], atol=1e-12)
+    ct = make_constraint("flux", (4.0, 5.0), 36.0, 1.0, 1.0, 0.04, line="top")
+    cb = make_constraint("flux", (0.0, 1.0), 36.0, 1.0, 1.0, 0.04, line="bottom")
+    for c, sim, p in ((ct, sim_t, pt), (cb, sim_b, pb)):
+        p.f[: p.n] = 0.0
+        c.set_target(0.0, 0.0, tau=0.3)
+        c.forces(sim)
+    assert pt.f[: pt.n, 0].sum() == pytest.approx(0.3 * 36.0, rel=1e-12)
+    np.testing.assert_allclose(pb.f[: pb.n, 0], -pt.f[: pt.n, 0], atol=1e-12)
+
+
+def test_two_truncated_sides_are_configuration():
+    """bottom = top = "truncation": a required target port per side (the flux method: a stress port
+    too), twice rc + layer of region needed, and the two sides' fields must differ."""
+    from couplet.solvers.particles.coupling_params import coupling_ports
+
+    c = CouplingParams(constraint="flux", bottom="truncation", top="truncation", bottom_target="u_particle_md")
+    required = sorted(p.name for p in coupling_ports(c) if p.required)
+    assert required == ["tau_continuum", "tau_continuum_bottom", "u_continuum", "u_particle_md"]
+    assert c.min_region(1.0) == 4.0
+    Params(box=(6.0, 4.0, 6.0), walls=True, coupling=c)
+    with pytest.raises(ValueError, match="rc \\+ coupling.layer"):
+        Params(box=(6.0, 3.5, 6.0), walls=True, coupling=c)
+    with pytest.raises(ValueError, match="must differ"):
+        CouplingParams(constraint="relaxation", bottom="truncation", bottom_target="u_continuum")
+    with pytest.raises(ValueError, match="at least one side"):
+        CouplingParams(constraint="relaxation", top="wall")

@@ -11,30 +11,7 @@ from typing import Literal
 import numpy as np
 
 from couplet.solvers.common.params import require
-
-
-@dataclass
-class CouplingParams:
-    """The hybrid mode (constraint != "none"): the box's top y = box[1] is a truncation line inside
-    the fluid, the layer [box[1] - layer, box[1]) is constrained to the continuum's velocity (or
-    stress), and cell averages of v_x over each dt_comm go to the continuum (solvers/dpd/hybrid.py).
-    Case coordinates: y_case = y - wall_thickness (0 at the bottom wall's surface)."""
-
-    constraint: Literal["none", "relaxation", "maxwell_buffer", "flux", "least_constraint"] = "none"
-    eps: float = 0.02                   # relaxation rate per step (O'Connell & Thompson); 0 < eps <= 1
-    layer: float = 1.0                  # width of the constraint layer below the truncation line
-    sublayers: int = 4                  # slabs of the layer, each driven to the continuum's velocity at its centre
-    bin: float = 1.0                    # width of the cells whose mean velocity is sent
-    t_equil: float = 100.0              # equilibration at rest before the coupled time 0 (the adaptive force iterates)
-    target_time: Literal["linear", "hold"] = "linear"   # the continuum data within an interval
-
-    def __post_init__(self):
-        require(0.0 < self.eps <= 1.0, "eps",
-                f"must be in (0, 1] (eps > 1 overshoots the target every step), got {self.eps}")
-        require(self.layer > 0, "layer", f"must be > 0, got {self.layer}")
-        require(self.sublayers >= 1, "sublayers", f"must be >= 1, got {self.sublayers}")
-        require(self.bin > 0, "bin", f"must be > 0, got {self.bin}")
-        require(self.t_equil >= 0, "t_equil", f"must be >= 0, got {self.t_equil}")
+from couplet.solvers.particles.coupling_params import CouplingParams, check_schedule, coupling_ports
 
 
 @dataclass
@@ -147,15 +124,24 @@ class Params:
                 f"must be > 0, got {self.checkpoint_every}")
         if self.hybrid:
             c = self.coupling
-            require(self.walls, "walls", "the hybrid mode (coupling.constraint) needs walls = true (the bottom wall)")
-            region = self.box[1] - self.wall_thickness
-            require(region >= self.rc + c.layer, "box",
-                    f"the particle region (box[1] - wall_thickness = {region:g}) must be at least rc + coupling.layer"
-                    f" = {self.rc + c.layer:g} thick (the boundary force and the constraint layer)")
+            require(self.walls, "walls", "the hybrid mode (coupling.constraint) needs walls = true (y bounded by"
+                    " walls or truncation lines)")
+            y_lo, y_hi = self.region
+            require(y_hi - y_lo >= c.min_region(self.rc), "box",
+                    f"the particle region ({y_hi - y_lo:g} thick: box[1] less a wall_thickness per wall side) must be"
+                    f" at least rc + coupling.layer = {self.rc + c.layer:g} per truncated side {c.truncated}"
+                    f" (the boundary force and the constraint layer)")
 
     @property
     def hybrid(self) -> bool:
         return self.coupling.constraint != "none"
+
+    @property
+    def region(self) -> tuple[float, float]:
+        """The fluid's y range [y_lo, y_hi) in the hybrid mode: a frozen wall of wall_thickness on each
+        wall side, the box's end on each truncated side."""
+        c, w = self.coupling, self.wall_thickness
+        return (w if c.bottom == "wall" else 0.0, self.box[1] - (w if c.top == "wall" else 0.0))
 
     @property
     def dt_safe(self) -> float:
@@ -184,16 +170,9 @@ class Params:
 
 
 def ports(params: Params) -> list:
-    """The hybrid mode (solvers/dpd/hybrid.py) sends cell means of v_x and receives the continuum's
-    velocity (and stress); otherwise no interface: any field is refused at load."""
-    from couplet.solvers.common.ports import Port
-
-    if not params.hybrid:
-        return []
-    return [Port("u_particle", "send", "cell means of v_x over each dt_comm: [mean, standard error"
-                 " (-1 for the t = 0 snapshot), samples]", components=3),
-            Port("u_continuum", "receive", "the continuum's velocity at the constrained layer's edges", required=True),
-            Port("tau_continuum", "receive", "the continuum's shear stress at the truncation line (stress constraints)")]
+    """The hybrid mode (solvers/dpd/hybrid.py on the engine's particles/hybrid.py) sends cell means of
+    v_x and receives each truncated side's target (particles/coupling_params.py); otherwise no interface."""
+    return coupling_ports(params.coupling)
 
 
 def schedule(p: Params, run, file: str, dt_key: str = "domains.DOMAIN.params.dt"):
@@ -210,6 +189,8 @@ def check(case, domain: str) -> None:
     dom = case.domains[domain]
     p = dom.params
     schedule(p, case.run, case.file, f"domains.{domain}.params.dt")
+    if p.hybrid:               # N_t = dt_comm / dt whole, and the relaxation time within dt_comm
+        check_schedule(p.coupling, p.dt, case.run.dt_comm, case.run.t_end, case.file, domain)
     if p.integrator == "shardlow" and (dom.ranks > 1 or p.shear_rate is not None):
         raise ConfigError(f"{case.file}: domains.{domain}.params.integrator: 'shardlow' sweeps the pairs in sequence"
                           f" and runs on one rank without Lees-Edwards images (got {dom.ranks} ranks, shear_rate"

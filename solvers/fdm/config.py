@@ -149,6 +149,9 @@ class Params:
         return (self.x[1] - self.x[0]) / self.nx
 
 
+PARTICLE_PORT = "u_particle*"     # a hybrid channel's bottom data (particles/coupling_params.py)
+
+
 def ports(params: Params) -> list:
     """What each problem sends and receives (the sides that take a peer's values follow the params)."""
     from couplet.solvers.common.ports import Port
@@ -157,7 +160,7 @@ def ports(params: Params) -> list:
         if params.channel.bottom == "particles":     # the continuum part of a hybrid case (particle_channel.py)
             return [Port("u_continuum", "send", "u at the grid points (the particle region's constraint data)"),
                     Port("tau_continuum", "send", "shear stress density nu du/dy at the grid points"),
-                    Port("u_particle", "receive", "the particle program's cell means of v_x: [mean, standard"
+                    Port(PARTICLE_PORT, "receive", "the particle program's cell means of v_x: [mean, standard"
                          " error (-1: none, the t = 0 snapshot), samples] per cell", components=3, required=True)]
         from couplet.solvers.common.channel import channel_ports
 

@@ -2,7 +2,7 @@
 
 The grid covers [y0, y0 + L] in case coordinates: its top is the moving wall, its bottom lies
 inside the particle region (the overlap), where it takes as Dirichlet data the particle program's
-cell mean of v_x (field `u_particle`: [mean, standard error, samples] per cell, averaged over the
+cell mean of v_x (a field named like `u_particle*`: [mean, standard error, samples] per cell, averaged over the
 interval just ended, fetched at y0 with the interface's spatial sampler) stamped at the start of
 each interval of run.dt_comm: held through the interval (`particle_time = "hold"`), or
 extrapolated linearly from the two latest means ("linear": no lag for a steadily accelerating
@@ -28,8 +28,10 @@ import numpy as np
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.analytic import startup_channel
 from couplet.solvers.common.output import write_fields
+from couplet.solvers.common.ports import wire
 
 from .channel import Channel1D
+from .config import PARTICLE_PORT, ports
 
 
 def run_particle_channel(ctx) -> dict:
@@ -46,21 +48,19 @@ def run_particle_channel(ctx) -> dict:
     ch = Channel1D(c.ny, c.L, c.nu, dt_comm / per, c.scheme)
     y = c.y0 + ch.y
     H = c.y0 + c.L
-    sends, receives = ctx.split_fields()
-    if "u_particle" not in receives:
-        raise ConfigError(f"{where}.bottom: 'particles' needs an interface field 'u_particle' from the particle"
-                          f" program; this domain receives {sorted(receives)}")
-    uni_p, cfg_p = receives["u_particle"]
+    wired = wire(ctx, ports(ctx.params))
+    feeds = wired[PARTICLE_PORT]
+    if len(feeds) != 1:
+        raise ConfigError(f"{where}.bottom: 'particles' takes its bottom data from one field named like"
+                          f" {PARTICLE_PORT!r}; this domain receives {[w.field for w in feeds]}")
+    uni_p, cfg_p, name_p = feeds[0].uniface, feeds[0].config, feeds[0].field
     pts = y[:, None]
 
     def exchange(t, u):
-        for uni, name in sends:
-            if name == "u_continuum":
-                uni.push(name, pts, u)
-            elif name == "tau_continuum":
-                uni.push(name, pts, c.density * c.nu * np.gradient(u, ch.h, edge_order=2))
-            else:
-                raise ConfigError(f"{where}: unknown field {name!r} to send (u_continuum, tau_continuum)")
+        for w in wired["u_continuum"]:
+            w.uniface.push(w.field, pts, u)
+        for w in wired["tau_continuum"]:
+            w.uniface.push(w.field, pts, c.density * c.nu * np.gradient(u, ch.h, edge_order=2))
         for uni in ctx.unifaces.values():
             uni.commit(t)
 
@@ -72,13 +72,13 @@ def run_particle_channel(ctx) -> dict:
     ub_prev = None
     for k in range(windows):
         t = k * dt_comm
-        ub = float(uni_p.fetch("u_particle", np.array([[c.y0]]), t, cfg_p.spatial, cfg_p.temporal)[0, 0])
+        ub = float(uni_p.fetch(name_p, np.array([[c.y0]]), t, cfg_p.spatial, cfg_p.temporal)[0, 0])
         # the mean over [t - dt_comm, t] stands at t - dt_comm / 2; "linear" extrapolates from the one before
         rate = 0.0 if ub_prev is None or c.particle_time == "hold" else (ub - ub_prev) / dt_comm
         ub_prev = ub
         if k > 0:                   # the particle means of the interval that just ended
-            cells_y = uni_p.fetch_points("u_particle", t)[:, 0]
-            cell_means.append(uni_p.fetch_values("u_particle", t)[:, 0].copy())
+            cells_y = uni_p.fetch_points(name_p, t)[:, 0]
+            cell_means.append(uni_p.fetch_values(name_p, t)[:, 0].copy())
         acc = np.zeros_like(u)
         for i in range(per):
             u = ch.step(u, (ub + rate * (0.5 * dt_comm + (i + 1) * dt_comm / per), c.u_top), c.forcing)
@@ -87,8 +87,8 @@ def run_particle_channel(ctx) -> dict:
         exchange((k + 1) * dt_comm, u)
         ctx.progress((k + 1) * dt_comm, (k + 1) * per)
     # the last interval's particle means (stamped t_end)
-    cells_y = uni_p.fetch_points("u_particle", t_end)[:, 0]
-    cell_means.append(uni_p.fetch_values("u_particle", t_end)[:, 0].copy())
+    cells_y = uni_p.fetch_points(name_p, t_end)[:, 0]
+    cell_means.append(uni_p.fetch_values(name_p, t_end)[:, 0].copy())
     cell_means, grid_means = np.array(cell_means), np.array(grid_means)
     below = cells_y < c.y0
     metrics, curves = {}, []

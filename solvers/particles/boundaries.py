@@ -1,7 +1,7 @@
 """Boundaries of a particle domain that ends inside the fluid: truncation line, open boundary,
 adaptive tangential force (usable by DPD and MD; all normal to y).
 
-- **Truncation line** (`TruncationLine`) at y = y_t with the fluid below: a particle that crosses
+- **Truncation line** (`TruncationLine`) at y = y_t with the fluid below (or above): a particle that crosses
   it is reflected specularly in the boundary's frame (v_y -> -v_y; the line does not move along y,
   so the tangential components are those of any frame moving along it), and every particle at
   distance h < rc below it feels the **boundary pressure force** of the fluid missing beyond it,
@@ -72,25 +72,45 @@ def reflect_below(x, v, types, n, fluid_types, y_t):
 
 
 @njit(cache=True)
-def add_table_force(x, f, types, n, fluid_types, y_t, dh, table):
-    """f_y -= F_w(h) for fluid particles at h = y_t - y in [0, rc); table[k] = F_w(k dh), linear in between."""
+def reflect_above(x, v, types, n, fluid_types, y_t):
+    """Specular reflection of fluid particles that crossed y_t from above (rows [0, n))."""
+    crossed = 0
+    for i in range(n):
+        if types[i] >= fluid_types or x[i, 1] >= y_t:
+            continue
+        x[i, 1] = 2.0 * y_t - x[i, 1]
+        v[i, 1] = abs(v[i, 1])
+        crossed += 1
+    return crossed
+
+
+@njit(cache=True)
+def add_table_force(x, f, types, n, fluid_types, y_t, dh, table, sign):
+    """f_y -= sign F_w(h) for fluid particles at h = sign (y_t - y) in [0, rc) (sign +1: the fluid
+    below the line, -1: above); table[k] = F_w(k dh), linear in between."""
     m = table.shape[0] - 1
     for i in range(n):
         if types[i] >= fluid_types:
             continue
-        s = (y_t - x[i, 1]) / dh
+        s = sign * (y_t - x[i, 1]) / dh
         if s < 0.0 or s >= m:
             continue
         k = int(s)
         w = s - k
-        f[i, 1] -= (1.0 - w) * table[k] + w * table[k + 1]
+        f[i, 1] -= sign * ((1.0 - w) * table[k] + w * table[k + 1])
 
 
 class TruncationLine:
-    """The top end y_t of a particle domain inside the fluid: specular reflection and F_w(h)."""
+    """An end y_t of a particle domain inside the fluid: specular reflection and F_w(h).
 
-    def __init__(self, y_t: float, rc: float, n: float, r, g, force_r, points: int = 201):
+    side "top": the fluid lies below the line (the domain's top end); "bottom": above it."""
+
+    def __init__(self, y_t: float, rc: float, n: float, r, g, force_r, points: int = 201, side: str = "top"):
+        if side not in ("top", "bottom"):
+            raise ValueError(f"side must be 'top' or 'bottom', got {side!r}")
         self.y_t = float(y_t)
+        self.side = side
+        self.sign = 1.0 if side == "top" else -1.0
         self.rc = float(rc)
         self.h = np.linspace(0.0, self.rc, points)
         self.table = boundary_pressure_force(self.h, r, g, n, force_r)
@@ -99,12 +119,13 @@ class TruncationLine:
         self.crossed = 0
 
     def reflect(self, p, fluid_types) -> int:
-        k = reflect_below(p.x, p.v, p.type, p.n, fluid_types, self.y_t)
+        kernel = reflect_below if self.side == "top" else reflect_above
+        k = kernel(p.x, p.v, p.type, p.n, fluid_types, self.y_t)
         self.crossed += k
         return k
 
     def apply(self, p, fluid_types) -> None:
-        add_table_force(p.x, p.f, p.type, p.n, fluid_types, self.y_t, self.dh, self.table)
+        add_table_force(p.x, p.f, p.type, p.n, fluid_types, self.y_t, self.dh, self.table, self.sign)
 
 
 # ---------------------------------------------------------------------------------- open boundary

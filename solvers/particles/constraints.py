@@ -18,7 +18,8 @@ steady state on the reduced Couette case with least constraint).
    step v_i = V(y_i) + a Maxwellian at kT/m.
 3. flux (Flekkoy, Wagner & Feder, Europhys. Lett. 52, 271, 2000): F_i += tau_xy A lambda(y_i) along
    x, lambda = g(y_i) / sum_j g(y_j) with the ramp g = (y - y0) / (y1 - y0): the momentum flux the
-   missing fluid sends through the line, put on the particles nearest it.
+   missing fluid sends through the line, put on the particles nearest it (a layer whose line is its
+   bottom edge, `line = "bottom"`: the ramp rises towards y0 and the fluid below pulls with -tau_xy).
 4. least_constraint (Nie, Chen, E & Robbins, J. Fluid Mech. 500, 55, 2004):
    dv_i/dt = F_i/m - <F/m>_Gamma + (1/dt)(V - <v>_Gamma).
 
@@ -40,9 +41,10 @@ def _sublayer(y, y0, y1, nsub):
 
 
 @njit(cache=True)
-def layer_sums(x, v, f, types, wlocal, n, fluid_types, y0, y1, nsub):
+def layer_sums(x, v, f, types, wlocal, n, fluid_types, y0, y1, nsub, flip):
     """Per sub-layer k of [y0, y1): [count, sum v (3), sum f (3), sum g] of own fluid particles
-    (g the flux ramp (y - y0) / (y1 - y0))."""
+    (g the flux ramp (y - y0) / (y1 - y0), rising towards the line at y1; 1 - that when `flip`:
+    the line at y0)."""
     out = np.zeros((nsub, 8))
     for i in range(n):
         if types[i] >= fluid_types or wlocal[i] < 0.5:
@@ -53,13 +55,15 @@ def layer_sums(x, v, f, types, wlocal, n, fluid_types, y0, y1, nsub):
             for d in range(3):
                 out[k, 1 + d] += v[i, d]
                 out[k, 4 + d] += f[i, d]
-            out[k, 7] += (x[i, 1] - y0) / (y1 - y0)
+            g = (x[i, 1] - y0) / (y1 - y0)
+            out[k, 7] += 1.0 - g if flip else g
     return out
 
 
 @njit(cache=True)
-def add_layer_force(x, f, types, wlocal, n, fluid_types, y0, y1, df, ramp):
-    """f_i += df[k] on own fluid particles of sub-layer k (times the ramp (y - y0)/(y1 - y0) when `ramp`)."""
+def add_layer_force(x, f, types, wlocal, n, fluid_types, y0, y1, df, ramp, flip):
+    """f_i += df[k] on own fluid particles of sub-layer k (times the ramp (y - y0)/(y1 - y0) when
+    `ramp`, 1 - that when also `flip`)."""
     nsub = df.shape[0]
     for i in range(n):
         if types[i] >= fluid_types or wlocal[i] < 0.5:
@@ -68,6 +72,8 @@ def add_layer_force(x, f, types, wlocal, n, fluid_types, y0, y1, df, ramp):
         k = _sublayer(y, y0, y1, nsub)
         if k >= 0:
             w = (y - y0) / (y1 - y0) if ramp else 1.0
+            if ramp and flip:
+                w = 1.0 - w
             for d in range(3):
                 f[i, d] += w * df[k, d]
 
@@ -93,8 +99,10 @@ class Constraint:
     needs = "velocity"            # what the continuum must send: "velocity" or "stress"
 
     def __init__(self, layer, area: float, mass: float, kT: float, dt: float, seed: int = 1, sublayers: int = 4,
-                 **params):
+                 line: str = "top", **params):
         self.y0, self.y1 = float(layer[0]), float(layer[1])
+        self.line = line          # the truncation line is the layer's "top" (y1) or "bottom" (y0) edge
+        self.flip = line == "bottom"
         self.nsub = int(sublayers)
         self.area, self.mass, self.kT, self.dt = float(area), float(mass), float(kT), float(dt)
         self.u_lo = self.u_hi = 0.0
@@ -116,7 +124,7 @@ class Constraint:
     def _sums(self, sim):
         p = sim.system.p
         return sim.dec.allreduce(layer_sums(p.x, p.v, p.f, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1,
-                                            self.nsub))
+                                            self.nsub, self.flip))
 
     @staticmethod
     def _mean(s, cols):
@@ -125,7 +133,7 @@ class Constraint:
     def _add(self, sim, df, ramp=False):
         p = sim.system.p
         add_layer_force(p.x, p.f, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1,
-                        np.asarray(df, float), ramp)
+                        np.asarray(df, float), ramp, self.flip)
         self.applied += 1
 
     def forces(self, sim) -> None:
@@ -175,8 +183,9 @@ class Flux(Constraint):
 
     def forces(self, sim):
         g = self._sums(sim)[:, 7].sum()
-        if g > 0:
-            self._add(sim, np.tile([self.tau * self.area / g, 0.0, 0.0], (self.nsub, 1)), ramp=True)
+        if g > 0:         # the missing fluid beyond a top line pulls with +tau, beyond a bottom line with -tau
+            tau = self.tau if self.line == "top" else -self.tau
+            self._add(sim, np.tile([tau * self.area / g, 0.0, 0.0], (self.nsub, 1)), ramp=True)
 
 
 class LeastConstraint(Constraint):
@@ -191,7 +200,22 @@ class LeastConstraint(Constraint):
 CONSTRAINTS: dict[str, type[Constraint]] = {c.name: c for c in (Relaxation, MaxwellBuffer, Flux, LeastConstraint)}
 
 
-def make_constraint(name: str, layer, area, mass, kT, dt, seed=1, eps=0.02, sublayers=4) -> Constraint:
+def make_constraint(name: str, layer, area, mass, kT, dt, seed=1, eps=0.02, sublayers=4, line="top") -> Constraint:
     cls = CONSTRAINTS[name]
     extra = {"eps": eps} if cls is Relaxation else {}
-    return cls(layer, area, mass, kT, dt, seed=seed, sublayers=sublayers, **extra)
+    return cls(layer, area, mass, kT, dt, seed=seed, sublayers=sublayers, line=line, **extra)
+
+
+class Layers:
+    """The constraints of several layers (one per truncated side), acting as one on a simulation."""
+
+    def __init__(self, constraints):
+        self.constraints = list(constraints)
+
+    def forces(self, sim) -> None:
+        for c in self.constraints:
+            c.forces(sim)
+
+    def after_step(self, sim) -> None:
+        for c in self.constraints:
+            c.after_step(sim)

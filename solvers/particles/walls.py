@@ -15,9 +15,10 @@ response, the right one on scales below rc and a damped one on longer scales (wh
 fluid responds as c^2 = dp/drho >> kT), so the iteration is stable. Iterated during the
 equilibration; `last_flatness` is max |rho_k / rho_bulk - 1| of the latest iteration.
 
-With `truncation` (a boundaries.TruncationLine) the top is not a wall but the end of a particle
-domain inside the fluid: no top frozen layer, y_hi = the line, specular reflection and the boundary
-pressure force there, and the adaptive slabs below it correct what F_w(h) leaves.
+With `truncation` (boundaries.TruncationLine, for the top; or a pair (bottom, top), either None) a
+side is not a wall but the end of a particle domain inside the fluid: no frozen layer there, y_lo or
+y_hi = the line, specular reflection and the boundary pressure force there, and the adaptive slabs
+next to it correct what F_w(h) leaves.
 """
 from __future__ import annotations
 
@@ -94,9 +95,11 @@ class Walls:
                  tolerance=0.02, kT=1.0, adaptive=True, truncation=None):
         self.box = np.asarray(box, float)
         self.thickness = float(thickness)
-        self.truncation = truncation
-        self.y_lo = self.thickness
-        self.y_hi = self.box[1] - self.thickness if truncation is None else truncation.y_t
+        lines = truncation if isinstance(truncation, (tuple, list)) else (None, truncation)
+        self.lines = tuple(lines)                       # (bottom, top) TruncationLine or None
+        self.truncation = self.lines[1]                 # the top line (None: a wall)
+        self.y_lo = self.thickness if self.lines[0] is None else self.lines[0].y_t
+        self.y_hi = self.box[1] - self.thickness if self.lines[1] is None else self.lines[1].y_t
         self.width = float(rc)
         self.u = (float(velocity[0]), float(velocity[1]))
         self.bounce_back = bool(bounce_back)
@@ -119,7 +122,9 @@ class Walls:
         area = self.box[0] * self.box[2]
         n_layer = int(round(rho * area * self.thickness))
         out_x, out_v = [], []
-        layers = ((0.0, self.u[0]),) if self.truncation else ((0.0, self.u[0]), (self.y_hi, self.u[1]))
+        layers = [(y0, u) for line, y0, u in zip(self.lines, (0.0, self.y_hi), self.u) if line is None]
+        if not layers:
+            return np.zeros((0, 3)), np.zeros((0, 3))
         for y0, u in layers:
             x = rng.random((n_layer, 3)) * np.array([self.box[0], self.thickness, self.box[2]])
             x[:, 1] += y0
@@ -130,15 +135,18 @@ class Walls:
         return np.concatenate(out_x), np.concatenate(out_v)
 
     def reflect(self, p, fluid_types) -> int:
-        if self.truncation is not None:
-            return (reflect(p.x, p.v, p.type, p.n, fluid_types, self.y_lo, np.inf, self.u[0], self.u[1],
-                            self.bounce_back) + self.truncation.reflect(p, fluid_types))
+        bottom, top = self.lines
+        if bottom is not None or top is not None:
+            return (reflect(p.x, p.v, p.type, p.n, fluid_types, -np.inf if bottom else self.y_lo,
+                            np.inf if top else self.y_hi, self.u[0], self.u[1], self.bounce_back)
+                    + sum(line.reflect(p, fluid_types) for line in self.lines if line is not None))
         return reflect(p.x, p.v, p.type, p.n, fluid_types, self.y_lo, self.y_hi, self.u[0], self.u[1],
                        self.bounce_back)
 
     def apply(self, p, fluid_types) -> None:
-        if self.truncation is not None:
-            self.truncation.apply(p, fluid_types)
+        for line in self.lines:
+            if line is not None:
+                line.apply(p, fluid_types)
         if np.any(self.force):
             add_wall_force(p.x, p.f, p.type, p.n, fluid_types, self.y_lo, self.y_hi, self.width, self.force)
 

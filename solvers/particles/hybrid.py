@@ -1,0 +1,169 @@
+"""The particle side of a hybrid coupling, for any particle solver (DPD, MD): cell means out,
+constraint-layer targets in, on the declared ports (coupling_params.coupling_ports) and `wire`.
+
+Geometry: the particle region [y_lo, y_hi) of the engine (case coordinates y_case = y - y_lo). Each
+truncated side has a constraint layer of width `coupling.layer` next to its line (constraints.py)
+and its own target field; a wall side has neither. The solver provides the walls or lines
+themselves (reflection, boundary pressure force) and steps the particles.
+
+Schedule (the solver's loop): every interval boundary t_k it pushes, stamped t_k, the cell means
+of v_x over the interval just ended (`u_particle*`: [mean, standard error, samples] at the cell
+centres; the standard error from 10 blocks of the interval, the samples the particle count summed
+over its steps), and fetches each truncated side's target (u at the layer's edges, and the stress
+at the line for the flux method) stamped t_k for the next interval: a lagged (Jacobi) exchange.
+Within the interval the target is extrapolated linearly from the last two frames
+(`coupling.target_time = "linear"`; "hold" keeps the frame of t_k).
+
+The simulation object handed to the constraints must offer `system.p` (the particles), `dec`
+(allreduce, rank) and `n_fluid` (types below it are fluid).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+
+from couplet.interface.errors import ConfigError
+from couplet.solvers.common.ports import wire
+
+from .analysis import block_average
+from .constraints import Layers, make_constraint
+from .coupling_params import BLOCKS, SEND_PORT, check_schedule, coupling_ports  # noqa: F401 (re-exported)
+
+BOTTOM_SEED = 104729   # the bottom layer's random stream is seed + this (the top's is the run's seed)
+
+
+@njit(cache=True)
+def cell_sums(x, v, types, wlocal, n, fluid_types, y0, width, nb, out):
+    """out[0, k] += count, out[1, k] += sum v_x of own fluid particles in cell k = (y - y0) / width."""
+    for i in range(n):
+        if types[i] >= fluid_types or wlocal[i] < 0.5:
+            continue
+        k = int(math.floor((x[i, 1] - y0) / width))
+        if 0 <= k < nb:
+            out[0, k] += 1.0
+            out[1, k] += v[i, 0]
+
+
+class Side:
+    """One truncated side: its constraint, its target's wired fields, its layer's edges (case coordinates)."""
+
+    def __init__(self, name, constraint, target, stress, edges, line_y):
+        self.name, self.constraint = name, constraint
+        self.target, self.stress = target, stress        # Wired (stress: None unless wired)
+        self.edges = np.asarray(edges, float)[:, None]   # [[y_lo_edge], [y_hi_edge]] of the layer
+        self.line = np.array([[float(line_y)]])
+        self.last = None                                 # (t, [u_lo, u_hi, tau]) of the latest fetch
+
+    def fetch(self, t, linear: bool):
+        """The target (u at the layer's edges, tau at the line) stamped t, and its rate of change from
+        the frame before (zero for the first, and for target_time = "hold")."""
+        w = self.target
+        now = np.zeros(3)
+        u = np.asarray(w.uniface.fetch(w.field, self.edges, t, w.config.spatial, w.config.temporal))
+        now[:2] = u[:, 0] if u.ndim == 2 else u      # a peer particle domain's [mean, sem, samples]: the mean
+        if self.stress is not None:
+            s = self.stress
+            now[2] = float(np.ravel(s.uniface.fetch(s.field, self.line, t, s.config.spatial, s.config.temporal))[0])
+        rate = np.zeros(3) if self.last is None else (now - self.last[1]) / (t - self.last[0])
+        self.last = (t, now)
+        return now, rate if linear else np.zeros(3)
+
+
+class ParticleCoupling:
+    """The constraint layers, the cell sums of one interval and the push / fetch of the coupling.
+
+    ctx: the driver context; sim: the simulation (see the module doc); c: its CouplingParams;
+    y_lo, y_hi: the region in engine coordinates; area: the region's cross-section A (x z)."""
+
+    def __init__(self, ctx, sim, c, y_lo: float, y_hi: float, area: float, mass: float, kT: float, dt: float,
+                 seed: int, solver: str = "dpd"):
+        self.ctx, self.sim, self.c, self.dt = ctx, sim, c, float(dt)
+        self.y0 = float(y_lo)
+        self.L = float(y_hi) - self.y0
+        self.nb = max(1, int(round(self.L / c.bin)))
+        self.width = self.L / self.nb
+        self.centres = (np.arange(self.nb) + 0.5) * self.width     # case coordinates
+        self.step_sums = []
+        wired = wire(ctx, coupling_ports(c))
+        self.sends = wired[SEND_PORT]
+        self.sides = []
+        for side in c.truncated:
+            lo, hi = ((y_hi - c.layer, y_hi) if side == "top" else (y_lo, y_lo + c.layer))
+            con = make_constraint(c.constraint, (lo, hi), area, mass, kT, dt, eps=c.eps, sublayers=c.sublayers,
+                                  seed=seed if side == "top" else seed + BOTTOM_SEED, line=side)
+            target, stress = (wired[c.target_field(side)], wired[c.stress_field(side)])
+            for name, got in ((c.target_field(side), target), (c.stress_field(side), stress)):
+                if len(got) > 1:
+                    raise ConfigError(f"{ctx.case.file}: interfaces: the field {name!r} of domain {ctx.domain!r}"
+                                      f" comes through {len(got)} interfaces; one feeds the {side} layer")
+            if not target or (con.needs == "stress" and not stress):
+                need = c.target_field(side) if not target else c.stress_field(side)
+                raise ConfigError(f"{ctx.case.file}: interfaces: the hybrid {solver} domain {ctx.domain!r} needs a"
+                                  f" field {need!r} for its {side} layer (constraint {c.constraint!r})")
+            edges = [self.L - c.layer, self.L] if side == "top" else [0.0, c.layer]
+            line_y = self.L if side == "top" else 0.0
+            self.sides.append(Side(side, con, target[0], stress[0] if stress else None, edges, line_y))
+        self.constraint = Layers(s.constraint for s in self.sides)
+        self.constraint_s = _time_constraint(self.constraint)
+        self.history = []          # (t, mean, sem) per interval
+        self.coupling_s = 0.0
+        self._targets = []
+
+    def sample(self):
+        p = self.sim.system.p
+        out = np.zeros((2, self.nb))
+        cell_sums(p.x, p.v, p.type, p.wlocal, p.n, self.sim.n_fluid, self.y0, self.width, self.nb, out)
+        self.step_sums.append(out)
+
+    def means(self):
+        sums = self.sim.dec.allreduce(np.array(self.step_sums))     # [steps, 2, nb]
+        self.step_sums = []
+        count = sums[:, 0].sum(axis=0)
+        mean = sums[:, 1].sum(axis=0) / np.maximum(count, 1.0)
+        per_step = sums[:, 1] / np.maximum(sums[:, 0], 1.0)
+        if len(per_step) < 2:      # the snapshot pushed at t = 0: no error estimate, said by -1
+            return mean, np.full(self.nb, -1.0), count
+        sem = np.array([block_average(per_step[:, k], BLOCKS)[1] for k in range(self.nb)])
+        return mean, sem, count    # finite: an interval holds >= BLOCKS steps (checked at load)
+
+    def push(self, t):
+        """The interval's means (rank-summed; rank 0 pushes, the others commit empty frames)."""
+        tc = time.perf_counter()
+        mean, sem, count = self.means()
+        pts = self.centres[:, None]
+        if self.sim.dec.rank == 0:
+            for w in self.sends:
+                w.uniface.push(w.field, pts, np.stack([mean, sem, count], axis=1))
+        for uni in self.ctx.unifaces.values():
+            uni.commit(t)
+        self.history.append((t, mean, sem))
+        self.coupling_s += time.perf_counter() - tc
+
+    def fetch(self, t):
+        """Every side's target stamped t, for the interval that starts at t."""
+        tc = time.perf_counter()
+        linear = self.c.target_time == "linear"
+        self._targets = [side.fetch(t, linear) for side in self.sides]
+        self.coupling_s += time.perf_counter() - tc
+
+    def set_targets(self, j: int):
+        """The targets of step j of the interval (its forces are at t_k + (j + 1) dt)."""
+        for side, (now, rate) in zip(self.sides, self._targets):
+            side.constraint.set_target(*(now + rate * (j + 1) * self.dt))
+
+
+def _time_constraint(constraint) -> list:
+    """Wrap the constraint's per-step hooks to sum their time (the constraint's share of the cost)."""
+    total = [0.0]
+    for name in ("forces", "after_step"):
+        fn = getattr(constraint, name)
+
+        def timed(sim, fn=fn):
+            t = time.perf_counter()
+            fn(sim)
+            total[0] += time.perf_counter() - t
+        setattr(constraint, name, timed)
+    return total
