@@ -41,7 +41,7 @@ def test_time_from_velocity_and_the_refusals():
         parse(Units, {"length": 0.0}, Where("c.toml", "domains.md.units"))
     with pytest.raises(ValueError, match="unknown quantity 'speed'"):
         Port("u", "send", "u", quantity="speed")
-    with pytest.raises(ValueError, match="2 quantities for 3 components"):
+    with pytest.raises(ValueError, match="2 quantities for 3 components"):       # more is a wider field's
         Port("u", "send", "u", components=3, quantity=("velocity", "count"))
 
 

@@ -42,9 +42,11 @@ QUANTITIES = {
 
 
 def check_quantity(quantity, components: int, what: str) -> tuple[str, ...]:
-    """A port's quantity as one name per component (a single name covers every component)."""
+    """A port's quantity as one name per component (a single name covers every component; a port that
+    takes fields of different widths, such as a target that is a continuum's u or a peer's
+    [mean, sem, samples], names the widest one's: a narrower field takes the first)."""
     names = (quantity,) * components if isinstance(quantity, str) else tuple(quantity)
-    if len(names) != components:
+    if len(names) < components:
         raise ValueError(f"{what}: {len(names)} quantities for {components} components")
     for q in names:
         if q not in QUANTITIES:

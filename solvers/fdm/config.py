@@ -161,6 +161,9 @@ def fluid_properties(params: Params) -> dict:
     return {}
 
 
+PARTICLE_PORT = "u_particle*"     # a hybrid channel's bottom data (particles/coupling_params.py)
+
+
 def ports(params: Params) -> list:
     """What each problem sends and receives (the sides that take a peer's values follow the params)."""
     from couplet.solvers.common.ports import Port
@@ -171,7 +174,7 @@ def ports(params: Params) -> list:
                          quantity="velocity"),
                     Port("tau_continuum", "send", "shear stress density nu du/dy at the grid points",
                          quantity="stress"),
-                    Port("u_particle", "receive", "the particle program's cell means of v_x: [mean, standard"
+                    Port(PARTICLE_PORT, "receive", "the particle program's cell means of v_x: [mean, standard"
                          " error (-1: none, the t = 0 snapshot), samples] per cell", components=3, required=True,
                          quantity=("velocity", "velocity", "count"))]
         from couplet.solvers.common.channel import channel_ports
