@@ -109,6 +109,7 @@ def test_a_domain_in_its_own_units_gives_the_same_run(tmp_path):
     assert len(metrics[0]) > 20 and metrics[0]["max_profile_error"] > 0
 
 
+@pytest.mark.slow
 def test_two_layer_poiseuille_reduced(tmp_path):
     """Body force g = 0.01 in both fluids, walls at rest, H = 13 (peak 1.171): the steady profile
     within 5 % of the peak in both domains at this size (measured 2.9 %: one realisation of 540 fluid
@@ -120,3 +121,43 @@ def test_two_layer_poiseuille_reduced(tmp_path):
     m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
     assert m["max_profile_error"] < 0.05
     assert m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
+
+
+THREE_REDUCED = ["domains.wall.params.box=[6.0, 5.0, 6.0]", "domains.mid.params.box=[6.0, 6.0, 6.0]",
+                 "domains.mid.units.origin=[2.0]", "domains.fdm.params.channel.y0=6.0",
+                 "domains.fdm.params.channel.L=6.0", "domains.fdm.params.channel.ny=24", "run.t_end=576.0",
+                 "reference.profile.h=[12.0]", "reference.profile.owned.wall=[0.0, 3.0]",
+                 "reference.profile.owned.mid=[3.0, 7.0]", "reference.profile.owned.fdm=[6.0, 12.0]",
+                 "reference.length=12.0"]
+
+
+def overlap_continuity(run, origin: float) -> list[float]:
+    """(u_wall - u_mid) / its standard error at the cells the two particle domains share, over the
+    steady window (the last quarter of the intervals; interval means taken as independent)."""
+    w, m = np.load(run / "wall" / "history.npz"), np.load(run / "mid" / "history.npz")
+    q = len(w["t"]) // 4
+    out = []
+    for y in m["y"] + origin:
+        i = np.flatnonzero(np.isclose(w["y"], y))
+        if len(i):
+            j = np.flatnonzero(np.isclose(m["y"] + origin, y))[0]
+            a, b = w["u"][-q:, i[0]], m["u"][-q:, j]
+            out.append((a.mean() - b.mean()) / np.hypot(a.std(ddof=1), b.std(ddof=1)) * np.sqrt(q))
+    return out
+
+
+def test_three_domain_couette_reduced(tmp_path):
+    """DPD [0, 4] | DPD [2, 8] (two-sided, placed by its units' origin) | FDM [6, 12], U = 2, 6 x 6
+    cross-section, t nu / H^2 = 1.2: the steady profile within 3 % of U in every subdomain (measured
+    0.9 / 1.0 / 0.2 %), the two particle domains' steady means equal within 3 standard errors at the
+    overlap cells (measured 0.9 and 0.5), density flat to 5 % near every truncation line (1.8 %)."""
+    args = [sys.executable, "-m", "couplet.cli", "run", "three-domain-couette-dpd-dpd-fdm", "--out", str(tmp_path)]
+    for o in THREE_REDUCED:
+        args += ["--set", o]
+    subprocess.run(args, check=True, capture_output=True, timeout=600)
+    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    assert m["max_profile_error"] < 0.03
+    assert all(m[f"profile_error_{d}"] < 0.03 for d in ("wall", "mid", "fdm"))
+    assert m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
+    z = overlap_continuity(tmp_path, 2.0)
+    assert len(z) == 2 and max(abs(v) for v in z) < 3.0
