@@ -281,3 +281,28 @@ def test_two_truncated_sides_are_configuration():
         CouplingParams(constraint="relaxation", bottom="truncation", bottom_target="u_continuum")
     with pytest.raises(ValueError, match="at least one side"):
         CouplingParams(constraint="relaxation", top="wall")
+
+
+def _steady_cells(run_dir):
+    """The DPD cell means over the last half of the intervals, and their standard errors from 4 blocks of them."""
+    h = np.load(run_dir / "dpd" / "history.npz")
+    u = h["u"][len(h["u"]) // 2:]
+    blocks = np.array([b.mean(axis=0) for b in np.array_split(u, 4)])
+    return u.mean(axis=0), blocks.std(axis=0, ddof=1) / 2.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", sorted(CONSTRAINTS))
+def test_hybrid_couette_two_ranks_across_the_layer(tmp_path, method):
+    """The reduced Couette case with the DPD program on 2 ranks split along x (every rank holds part of
+    the constraint layer: its sums are reduced over the ranks) against 1 rank: the steady cell means
+    agree within 4 combined standard errors (plus 1 % of U), both runs pass the reduced case's checks."""
+    means = []
+    for ranks, grid in ((1, "[1, 1, 1]"), (2, "[2, 1, 1]")):
+        out = tmp_path / f"r{ranks}"
+        m = _run_case(out, f"coupling.constraint={method}", f"domains.dpd.ranks={ranks}",
+                      f"domains.dpd.params.grid={grid}")
+        assert m["max_mean_error"] < 0.10 and m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
+        means.append(_steady_cells(out))
+    (u1, e1), (u2, e2) = means
+    assert np.all(np.abs(u1 - u2) < 4.0 * np.hypot(e1, e2) + 0.02)

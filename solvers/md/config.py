@@ -4,10 +4,11 @@ LJ units: sigma = epsilon = m = k_B = 1 (time in sqrt(m sigma^2 / epsilon)).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from couplet.solvers.common.params import require
+from couplet.solvers.particles.coupling_params import CouplingParams, check_schedule, coupling_ports
 
 WCA_RC = 2.0 ** (1.0 / 6.0)
 
@@ -43,6 +44,11 @@ class Params:
     snapshot_every: float | None = None  # time between particle snapshots (the final one is always written)
     grid: list[int] | None = None       # processor grid (default: chosen by the engine)
     plots: bool = True
+    # the hybrid mode (coupling.constraint != "none", md/hybrid.py): y bounded by frozen fcc walls at rest
+    # (coupling.bottom / top = "wall", wall_thickness thick) or truncation lines, the DPD thermostat
+    coupling: CouplingParams = field(default_factory=CouplingParams)
+    wall_thickness: float = 3.0         # frozen fcc layer of each wall side (>= the pair reach)
+    wall_force_bins: int = 5            # slabs of the adaptive correction within rc of each truncation line
 
     def __post_init__(self):
         require(len(self.box) == 3 and all(b > 0 for b in self.box), "box",
@@ -81,6 +87,20 @@ class Params:
                 f"must be > 0, got {self.snapshot_every}")
         require(self.grid is None or (len(self.grid) == 3 and all(g >= 1 for g in self.grid)), "grid",
                 f"must be three positive rank counts, got {self.grid}")
+        if self.coupling.hybrid:
+            c = self.coupling
+            require(self.thermostat == "dpd", "thermostat", "the hybrid mode runs with the DPD thermostat (as the"
+                    f" Triple-Decker's MD): set thermostat = 'dpd', got {self.thermostat!r}")
+            require(self.chain_length == 0, "chain_length", "the hybrid mode couples a simple LJ fluid")
+            require(self.wall_thickness >= self.reach, "wall_thickness",
+                    f"must be >= the pair reach {self.reach:g} (a fluid particle must see a full wall), got"
+                    f" {self.wall_thickness}")
+            require(self.wall_force_bins >= 1, "wall_force_bins", f"must be >= 1, got {self.wall_force_bins}")
+            y_lo, y_hi = self.region
+            require(y_hi - y_lo >= c.min_region(self.cutoff), "box",
+                    f"the particle region ({y_hi - y_lo:g} thick: box[1] less a wall_thickness per wall side) must be"
+                    f" at least rc + coupling.layer = {self.cutoff + c.layer:g} per truncated side {c.truncated}"
+                    f" (the boundary force and the constraint layer)")
 
     @property
     def cutoff(self) -> float:
@@ -100,6 +120,12 @@ class Params:
         return max(self.cutoff, self.thermostat_cutoff if self.thermostat == "dpd" else 0.0)
 
     @property
+    def region(self) -> tuple[float, float]:
+        """The fluid's y range [y_lo, y_hi) in the hybrid mode (a wall_thickness per wall side)."""
+        c, w = self.coupling, self.wall_thickness
+        return (w if c.bottom == "wall" else 0.0, self.box[1] - (w if c.top == "wall" else 0.0))
+
+    @property
     def volume(self) -> float:
         return self.box[0] * self.box[1] * self.box[2]
 
@@ -115,8 +141,9 @@ class Params:
 
 
 def ports(params: Params) -> list:
-    """The MD program couples through no interface (yet): any interface field is refused at load."""
-    return []
+    """The hybrid mode (md/hybrid.py on the engine's particles/hybrid.py) sends cell means of v_x and
+    receives each truncated side's target (particles/coupling_params.py); otherwise no interface."""
+    return coupling_ports(params.coupling)
 
 
 def production(p: Params, run, file: str, dt_key: str):
@@ -131,4 +158,8 @@ def production(p: Params, run, file: str, dt_key: str):
 
 
 def check(case, domain: str) -> None:
-    production(case.domains[domain].params, case.run, case.file, f"domains.{domain}.params.dt")
+    p = case.domains[domain].params
+    if p.coupling.hybrid:       # N_t = dt_comm / dt whole, and the relaxation time within dt_comm
+        check_schedule(p.coupling, p.dt, case.run.dt_comm, case.run.t_end, case.file, domain, "hybrid MD")
+    else:
+        production(p, case.run, case.file, f"domains.{domain}.params.dt")

@@ -27,6 +27,10 @@ from .simulation import Simulation
 
 def run(ctx) -> dict:
     p = ctx.params
+    if p.coupling.hybrid:                  # coupled to peers through truncation lines (md/hybrid.py)
+        from .hybrid import run_hybrid
+
+        return run_hybrid(ctx)
     t_equil = ctx.run.t_equil
     dt = p.dt
     n_equil = int(round(t_equil / dt))

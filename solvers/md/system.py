@@ -35,26 +35,26 @@ E_PAIR, W_PAIR, E_BOND, W_BOND = range(4)
 
 class MDSystem:
     def __init__(self, comm, box, reach: float, topology: Topology | None = None, fene=(30.0, 1.5),
-                 skin: float = 0.3, seed: int = 1, grid=None, timeout: float = 120.0):
+                 skin: float = 0.3, seed: int = 1, grid=None, timeout: float = 120.0, periodic=(True, True, True)):
         """reach: the largest pair or thermostat cut-off this system will use (the ghost layer is
         max(reach + skin, R0) wide on several ranks, max(reach, R0) if the box is too small for
-        that, where there are bonds)."""
+        that, where there are bonds). periodic: per axis (a hybrid domain bounded in y: (True, False, True))."""
         self.box = np.asarray(box, float)
         self.topology = topology
         self.fene_k, self.fene_r0 = (float(fene[0]), float(fene[1]))
         bonded = topology is not None and topology.n_bonds > 0
         ghost = max(reach, self.fene_r0 if bonded else 0.0)
         self.skin = float(skin)
-        several = comm is not None and comm.size > 1
+        several = (comm is not None and comm.size > 1) or not all(periodic)   # (walls: ghosts of rc + skin)
         self.system = None
         if several and skin > 0:
             try:
-                self.system = ParticleSystem(comm, self.box, [True] * 3, min(2.5, reach), grid=grid, timeout=timeout,
+                self.system = ParticleSystem(comm, self.box, list(periodic), min(2.5, reach), grid=grid, timeout=timeout,
                                              newton=not bonded, ghost=max(reach + skin, ghost))
             except DecompositionError:
                 self.system = None         # too small for ghosts of rc + skin: cells every step
         if self.system is None:
-            self.system = ParticleSystem(comm, self.box, [True] * 3, min(2.5, reach), grid=grid, timeout=timeout,
+            self.system = ParticleSystem(comm, self.box, list(periodic), min(2.5, reach), grid=grid, timeout=timeout,
                                          newton=not bonded, ghost=ghost)
         self.dec = self.system.dec
         self.seed = int(seed)
@@ -83,14 +83,14 @@ class MDSystem:
     def size(self) -> int:
         return self.dec.size
 
-    def set_particles(self, x, v, ids) -> None:
-        """Own the particles of the global arrays that lie in this brick."""
+    def set_particles(self, x, v, ids, types=None) -> None:
+        """Own the particles of the global arrays that lie in this brick (types: default all 0)."""
         x = np.asarray(x, float)
         x = x - self.box * np.floor(x / self.box)
         x[x >= self.box] = 0.0
         ids = np.asarray(ids, np.int64)
         self.n_ids = int(self.dec.allmax(float(ids.max() + 1))) if len(ids) else 0
-        self.system.set_particles(x, v, ids, np.zeros(len(ids), np.int32))
+        self.system.set_particles(x, v, ids, np.zeros(len(ids), np.int32) if types is None else types)
         self._invalidate()
 
     def set_lj(self, rc: float, epsilon: float, sigma: float, shift: bool) -> None:

@@ -92,7 +92,7 @@ class Walls:
     """Geometry, frozen layers and the adaptive force of two walls normal to y."""
 
     def __init__(self, box, thickness, rc, velocity=(0.0, 0.0), bounce_back=True, bins=10,
-                 tolerance=0.02, kT=1.0, adaptive=True, truncation=None):
+                 tolerance=0.02, kT=1.0, adaptive=True, truncation=None, adapt_sides=(True, True)):
         self.box = np.asarray(box, float)
         self.thickness = float(thickness)
         lines = truncation if isinstance(truncation, (tuple, list)) else (None, truncation)
@@ -108,6 +108,7 @@ class Walls:
         self.kT = float(kT)
         self.potential = np.zeros((2, int(bins)))
         self.adaptive = bool(adaptive)
+        self.adapt_sides = np.array(adapt_sides, bool)   # (bottom, top): which sides' slabs adapt
         self.counts = np.zeros((2, int(bins) + 1))
         self.samples = 0
         self.last_flatness = float("nan")
@@ -180,7 +181,8 @@ class Walls:
             lnr = np.log(np.maximum(eps + 1.0, 0.05))
             padded = np.concatenate([lnr[:, :1], lnr, lnr[:, -1:]], axis=1)
             smooth = 0.25 * padded[:, :-2] + 0.5 * padded[:, 1:-1] + 0.25 * padded[:, 2:]
-            self.potential += self.kT * (alpha * smooth + 0.4 * alpha * (lnr - smooth))
+            step = self.kT * (alpha * smooth + 0.4 * alpha * (lnr - smooth))
+            self.potential += step if self.adapt_sides.all() else step * self.adapt_sides[:, None]
             nxt = np.concatenate([self.potential[:, 1:], np.zeros((2, 1))], axis=1)
             self.force[:] = (self.potential - nxt) / (self.width / nb)
             self.iterations += 1

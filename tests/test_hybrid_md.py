@@ -1,0 +1,77 @@
+"""The hybrid MD + FDM coupling: the LJ boundary pressure force, the measured viscosity, the Couette case."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from couplet.solvers.md.hybrid import lj_truncation_force
+from couplet.solvers.md.viscosity import bulk_rdf, reverse_poiseuille
+from couplet.solvers.particles.boundaries import boundary_pressure_force, virial_excess_pressure
+
+RHO, T = 0.81, 1.1          # Nie, Chen, E & Robbins, J. Fluid Mech. 500, 55 (2004)
+
+
+def test_lj_boundary_pressure_force_integrates_to_the_excess_pressure():
+    """int_0^rc n F_w(h) dh = p - n kT with the g(r) of a short periodic LJ run (rho 0.81, T 1.1, DPD
+    thermostat): within 3 % of the same run's virial pressure less n kT (the rest: g(r) binned at
+    0.01 sigma across the steep LJ core), within 0.5 % of the virial integral of the same g; F_w is
+    repulsive next to the line and attractive further off (the LJ tail)."""
+    r, g, p, kT = bulk_rdf(RHO, T, t_equil=5.0, t_run=5.0)
+    r = np.concatenate([[0.0], r, [2.5]])
+    g = np.concatenate([[0.0], g, [g[-1]]])
+    fr = lj_truncation_force(r, 2.5)
+    h = np.linspace(0.0, 2.5, 501)
+    fw = boundary_pressure_force(h, r, g, RHO, fr)
+    integral = np.trapezoid(RHO * fw, h)
+    assert kT == pytest.approx(T, rel=0.05)
+    assert integral == pytest.approx(p - RHO * kT, rel=0.03)
+    assert integral == pytest.approx(virial_excess_pressure(r, g, RHO, fr), rel=5e-3)
+    assert fw[0] > 0 and fw.min() < 0
+
+
+@pytest.mark.slow
+def test_lj_viscosity_near_nie_et_al():
+    """Reverse Poiseuille with a weak DPD thermostat (gamma 0.1, whose own viscosity is about 0.03):
+    eta within 10 % of the 2.14 Nie et al. used for LJ at rho 0.81, T 1.1 (a reference value; the
+    hybrid case uses this project's measurement with its thermostat, gamma 1: README)."""
+    eta, err, _, _ = reverse_poiseuille(RHO, T, gamma=0.1, t_run=200.0, seed=3)
+    assert err < 0.1 * eta
+    assert eta == pytest.approx(2.14, rel=0.10)
+
+
+REDUCED = ["domains.md.params.box=[8.0, 9.0, 8.0]", "domains.fdm.params.channel.y0=3.0",
+           "domains.fdm.params.channel.L=10.0", "domains.fdm.params.channel.ny=40", "run.t_end=57.6",
+           "domains.fdm.params.channel.windows=3"]
+
+
+def _run(tmp_path, *overrides):
+    args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-md-fdm", "--out", str(tmp_path)]
+    for o in (*REDUCED, *overrides):
+        args += ["--set", o]
+    subprocess.run(args, check=True, capture_output=True, timeout=900)
+    return json.loads((tmp_path / "summary.json").read_text())["metrics"]
+
+
+def test_hybrid_couette_md_reduced(tmp_path):
+    """L_p = 6, H = 13, 8 x 8 area (311 LJ atoms), t nu/H^2 = 0.95, least constraint: mean error within
+    10 % of U = 2 at each time (one realisation: the cell means' noise is about 0.03-0.05 of U),
+    density near the line flat to 5 %, no atom gained or lost; the MD's steady cells within 5 %."""
+    m = _run(tmp_path, "coupling.constraint=least_constraint")
+    assert m["max_mean_error"] < 0.10
+    assert m["mean_error_steady"] < 0.05
+    assert m["density_flatness"] < 0.05
+    assert m["mass_mismatch"] == 0
+    assert (tmp_path / "fdm" / "profiles.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["flux", "least_constraint", "maxwell_buffer", "relaxation"])
+def test_hybrid_couette_md_full(tmp_path, method):
+    """Full size (H = 28, 810 atoms, t nu/H^2 = 1): the case's own checks."""
+    args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-md-fdm", "--out", str(tmp_path),
+            "--set", f"coupling.constraint={method}"]
+    subprocess.run(args, check=True, capture_output=True, timeout=3600)
+    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    assert m["max_mean_error"] < 0.05 and m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
