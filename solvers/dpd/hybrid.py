@@ -129,5 +129,6 @@ def run_hybrid(ctx) -> dict:
                "particle_steps_per_s": steps * n_after / loop_s if loop_s > 0 else float("nan"),
                "wall_force_iterations": float(sim.walls.iterations), **extra}
     metrics.update(profile_metrics(ctx, ex.centres, times, means))     # against the case's [reference.profile]
+    metrics["density_deviation"] = metrics["density_flatness"]         # the Triple-Decker cases' name for it
     log.info("dpd hybrid metrics: %s", metrics)
     return metrics

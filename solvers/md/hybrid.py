@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from couplet.solvers.common.output import write_fields
+from couplet.solvers.common.reference import profile_metrics
 from couplet.solvers.particles.boundaries import TruncationLine
 from couplet.solvers.particles.health import StabilityError
 from couplet.solvers.particles.hybrid import ParticleCoupling, check_schedule
@@ -196,5 +197,7 @@ def run_hybrid(ctx) -> dict:
                "particle_steps_per_s": steps * n_after / loop_s if loop_s > 0 else float("nan"),
                "wall_force_iterations": float(sim.walls.iterations), "verlet_builds": float(sim.md.builds()),
                **extra}
+    metrics.update(profile_metrics(ctx, ex.centres, times, means))     # against the case's [reference.profile]
+    metrics["density_deviation"] = metrics["density_flatness"]         # the Triple-Decker cases' name for it
     ctx.log.info("md hybrid metrics: %s", metrics)
     return metrics
