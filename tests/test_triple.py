@@ -183,9 +183,54 @@ def test_three_domain_poiseuille_reduced(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["three-domain-couette-dpd-dpd-fdm", "two-layer-couette-dpd-fdm",
+@pytest.mark.parametrize("case", ["triple-decker-couette", "triple-decker-poiseuille", "three-domain-couette-dpd-dpd-fdm",
+                                  "two-layer-couette-dpd-fdm",
                                   "two-layer-poiseuille-dpd-fdm", "three-domain-poiseuille-dpd-dpd-fdm"])
 def test_full_size(tmp_path, case):
     """Full size (3-8 min each on one busy core per program): the case's own checks."""
     args = [sys.executable, "-m", "couplet.cli", "run", case, "--out", str(tmp_path), "--strict"]
     subprocess.run(args, check=True, capture_output=True, timeout=3600)
+
+
+TRIPLE_REDUCED = ["domains.md.params.box=[6.0, 11.0, 6.0]", "domains.mid.params.box=[6.0, 6.0, 6.0]"]
+
+
+def test_triple_decker_couette_reduced(tmp_path):
+    """MD (LJ units: sigma = 0.394, tau = 1.6, m = 0.2265 case units) | DPD two-sided | FDM, cross-sections
+    6 x 6 (sigma, r_c): the steady Couette line within 3 % of U in every subdomain, the MD's
+    near-line density flat to 5 %, no particle gained or lost; the MD ran 900 steps per exchange."""
+    args = [sys.executable, "-m", "couplet.cli", "run", "triple-decker-couette", "--out", str(tmp_path)]
+    for o in TRIPLE_REDUCED:
+        args += ["--set", o]
+    subprocess.run(args, check=True, capture_output=True, timeout=900)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    m = summary["metrics"]
+    assert m["max_profile_error"] < 0.03
+    assert all(m[f"profile_error_{d}"] < 0.03 for d in ("md", "mid", "fdm"))
+    assert m["density_deviation"] < 0.05 and m["mass_mismatch"] == 0
+    assert summary["domains"]["md"]["steps"] == 80 * 900 and summary["domains"]["mid"]["steps"] == 80 * 180
+
+
+def test_md_body_force_only_in_the_hybrid_mode():
+    from couplet.solvers.md.config import Params as MDParams
+
+    with pytest.raises(ValueError, match="body_force"):
+        MDParams(body_force=0.1)
+    case = load_case("triple-decker-poiseuille")
+    md, mid = case.domains["md"], case.domains["mid"]
+    # one acceleration in case units: g_MD sigma / tau_MD^2 = g_DPD
+    assert md.params.body_force * md.units.factor("acceleration") == pytest.approx(mid.params.body_force, rel=1e-5)
+    assert case.reference.profile.forcing == pytest.approx(mid.params.rho * mid.params.body_force)
+
+
+@pytest.mark.slow
+def test_triple_decker_poiseuille_reduced(tmp_path):
+    """MD | DPD | FDM with g = 0.02 (peak 1.233), cross-sections 6: the parabola within 3 % of the peak
+    in every subdomain."""
+    args = [sys.executable, "-m", "couplet.cli", "run", "triple-decker-poiseuille", "--out", str(tmp_path)]
+    for o in TRIPLE_REDUCED:
+        args += ["--set", o]
+    subprocess.run(args, check=True, capture_output=True, timeout=1800)
+    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    assert m["max_profile_error"] < 0.03
+    assert m["density_deviation"] < 0.05 and m["mass_mismatch"] == 0

@@ -48,6 +48,7 @@ class Params:
     # (coupling.bottom / top = "wall", wall_thickness thick) or truncation lines, the DPD thermostat
     coupling: CouplingParams = field(default_factory=CouplingParams)
     wall_thickness: float = 3.0         # frozen fcc layer of each wall side (>= the pair reach)
+    body_force: float = 0.0             # hybrid mode: force along x on every fluid atom in the coupled run (Poiseuille)
     wall_force_bins: int = 5            # slabs of the adaptive correction within rc of each truncation line
 
     def __post_init__(self):
@@ -87,6 +88,8 @@ class Params:
                 f"must be > 0, got {self.snapshot_every}")
         require(self.grid is None or (len(self.grid) == 3 and all(g >= 1 for g in self.grid)), "grid",
                 f"must be three positive rank counts, got {self.grid}")
+        require(self.body_force == 0.0 or self.coupling.hybrid, "body_force",
+                "drives the hybrid mode's channel only (coupling.constraint); the periodic run has none")
         if self.coupling.hybrid:
             c = self.coupling
             require(self.thermostat == "dpd", "thermostat", "the hybrid mode runs with the DPD thermostat (as the"

@@ -93,12 +93,16 @@ class HybridMD:
         self.md.use_verlet(P.skin > 0)
         self.mobile = np.array([True, False])
         self.constraint = None
+        self.body_force = 0.0           # set to P.body_force for the coupled run (none at rest)
         self.step_count = 0
         self.forces()
 
     def forces(self) -> None:
         md = self.md
         md.forces(self.step_count, self.step_count * self.dt, energy=False)
+        if self.body_force:
+            p = md.p
+            p.f[: p.n_local, 0] += np.where(p.type[: p.n_local] == FLUID, self.body_force, 0.0)
         self.walls.apply(md.p, self.n_fluid)
         if self.constraint is not None:
             self.constraint.forces(self)
@@ -153,6 +157,7 @@ def run_hybrid(ctx) -> dict:
     ex = ParticleCoupling(ctx, sim, c, sim.walls.y_lo, sim.walls.y_hi, area, 1.0, P.T, P.dt, run.seed, "MD")
     sim.constraint = ex.constraint
     equilibrate(sim, int(round(c.t_equil / P.dt)))
+    sim.body_force = P.body_force       # from the coupled run's first step on (its first half-kick has none)
     sim.walls.counts[:] = 0.0
     sim.walls.samples = 0
     n_before = sim.fluid_count()
