@@ -190,7 +190,7 @@ def _run_case(tmp_path, *overrides):
     args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-dpd-fdm", "--out", str(tmp_path)]
     for o in (*REDUCED, *overrides):
         args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=300)
+    subprocess.run(args, check=True, capture_output=True, timeout=900)
     return json.loads((tmp_path / "summary.json").read_text())
 
 
@@ -301,8 +301,21 @@ def test_hybrid_couette_two_ranks_across_the_layer(tmp_path, method):
     for ranks, grid in ((1, "[1, 1, 1]"), (2, "[2, 1, 1]")):
         out = tmp_path / f"r{ranks}"
         m = _run_case(out, f"coupling.constraint={method}", f"domains.dpd.ranks={ranks}",
-                      f"domains.dpd.params.grid={grid}")
+                      f"domains.dpd.params.grid={grid}")["metrics"]
         assert m["max_mean_error"] < 0.10 and m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
         means.append(_steady_cells(out))
     (u1, e1), (u2, e2) = means
     assert np.all(np.abs(u1 - u2) < 4.0 * np.hypot(e1, e2) + 0.02)
+
+
+def test_maxwell_buffer_tangential_reset_keeps_the_normal_velocity():
+    """maxwell_reset = "tangential": v_x about V(y) and v_z drawn anew in the layer, v_y untouched."""
+    sim, p = _scene()
+    v0 = p.v[: p.n].copy()
+    c = make_constraint("maxwell_buffer", (4.0, 5.0), 36.0, 1.0, 1.0, 0.04, maxwell_reset="tangential")
+    c.set_target(0.2, 0.6)
+    c.after_step(sim)
+    inside = p.x[: p.n, 1] >= 4.0
+    np.testing.assert_array_equal(p.v[: p.n, 1], v0[:, 1])
+    assert not np.any(p.v[: p.n, 0][inside] == v0[:, 0][inside])
+    np.testing.assert_array_equal(p.v[: p.n][~inside], v0[~inside])

@@ -164,7 +164,17 @@ class Relaxation(Constraint):
 
 
 class MaxwellBuffer(Constraint):
+    """reset = "all" (Hadjiconstantinou & Patera) or "tangential": v_x, v_z only, v_y kept (the normal
+    dynamics the boundary pressure force balances: a dense LJ fluid's near-line structure does not
+    survive a normal reset every step)."""
+
     name = "maxwell_buffer"
+
+    def __init__(self, *args, reset: str = "all", **kw):
+        super().__init__(*args, **kw)
+        if reset not in ("all", "tangential"):
+            raise ValueError(f"reset must be 'all' or 'tangential', got {reset!r}")
+        self.reset = reset
 
     def after_step(self, sim):
         p = sim.system.p
@@ -173,6 +183,8 @@ class MaxwellBuffer(Constraint):
             frac = (p.x[rows, 1] - self.y0) / (self.y1 - self.y0)
             v = self.rng.normal(0.0, np.sqrt(self.kT / self.mass), (len(rows), 3))
             v[:, 0] += self.u_lo + (self.u_hi - self.u_lo) * frac
+            if self.reset == "tangential":
+                v[:, 1] = p.v[rows, 1]
             p.v[rows] = v
         self.applied += 1
 
@@ -200,9 +212,10 @@ class LeastConstraint(Constraint):
 CONSTRAINTS: dict[str, type[Constraint]] = {c.name: c for c in (Relaxation, MaxwellBuffer, Flux, LeastConstraint)}
 
 
-def make_constraint(name: str, layer, area, mass, kT, dt, seed=1, eps=0.02, sublayers=4, line="top") -> Constraint:
+def make_constraint(name: str, layer, area, mass, kT, dt, seed=1, eps=0.02, sublayers=4, line="top",
+                    maxwell_reset="all") -> Constraint:
     cls = CONSTRAINTS[name]
-    extra = {"eps": eps} if cls is Relaxation else {}
+    extra = {"eps": eps} if cls is Relaxation else {"reset": maxwell_reset} if cls is MaxwellBuffer else {}
     return cls(layer, area, mass, kT, dt, seed=seed, sublayers=sublayers, line=line, **extra)
 
 

@@ -39,6 +39,7 @@ class CouplingParams:
     bin: float = 1.0                    # width of the cells whose mean velocity is sent
     t_equil: float = 100.0              # equilibration at rest before the coupled time 0 (the adaptive force iterates)
     target_time: Literal["linear", "hold"] = "linear"   # the peers' data within an interval
+    maxwell_reset: Literal["all", "tangential"] = "all"  # maxwell_buffer: reset v (all) or v_x, v_z only
     bottom: Literal["wall", "truncation"] = "wall"
     top: Literal["wall", "truncation"] = "truncation"
     top_target: str = "u_continuum"            # the field feeding the top layer's target velocity

@@ -79,7 +79,7 @@ class ParticleCoupling:
     y_lo, y_hi: the region in engine coordinates; area: the region's cross-section A (x z)."""
 
     def __init__(self, ctx, sim, c, y_lo: float, y_hi: float, area: float, mass: float, kT: float, dt: float,
-                 seed: int, solver: str = "dpd"):
+                 seed: int, solver: str = "DPD"):
         self.ctx, self.sim, self.c, self.dt = ctx, sim, c, float(dt)
         self.y0 = float(y_lo)
         self.L = float(y_hi) - self.y0
@@ -93,7 +93,8 @@ class ParticleCoupling:
         for side in c.truncated:
             lo, hi = ((y_hi - c.layer, y_hi) if side == "top" else (y_lo, y_lo + c.layer))
             con = make_constraint(c.constraint, (lo, hi), area, mass, kT, dt, eps=c.eps, sublayers=c.sublayers,
-                                  seed=seed if side == "top" else seed + BOTTOM_SEED, line=side)
+                                  seed=seed if side == "top" else seed + BOTTOM_SEED, line=side,
+                                  maxwell_reset=c.maxwell_reset)
             target, stress = (wired[c.target_field(side)], wired[c.stress_field(side)])
             for name, got in ((c.target_field(side), target), (c.stress_field(side), stress)):
                 if len(got) > 1:
