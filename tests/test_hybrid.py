@@ -175,6 +175,8 @@ def test_config_refusals():
         Params(box=(6.0, 2.5, 6.0), walls=True, coupling=CouplingParams(constraint="relaxation", layer=1.0))
     with pytest.raises(ConfigError, match="eps"):
         load_case("hybrid-couette-dpd-fdm", ["coupling.eps=1.5"])
+    with pytest.raises(ConfigError, match="rc \\+ coupling.layer"):       # at load, i.e. at `couplet check`
+        load_case("hybrid-couette-dpd-fdm", ["domains.dpd.params.box=[10.0, 2.5, 10.0]"])
     with pytest.raises(ConfigError, match="relaxation time"):      # at load, i.e. at `couplet check`
         load_case("hybrid-couette-dpd-fdm", ["coupling.eps=0.004"])
     c = load_case("hybrid-couette-dpd-fdm").domains["dpd"].params.coupling

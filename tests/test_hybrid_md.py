@@ -6,6 +6,8 @@ import sys
 import numpy as np
 import pytest
 
+from couplet.interface.errors import ConfigError
+from couplet.run.case import load_case
 from couplet.solvers.md.hybrid import lj_truncation_force
 from couplet.solvers.md.viscosity import bulk_rdf, reverse_poiseuille
 from couplet.solvers.particles.boundaries import boundary_pressure_force, virial_excess_pressure
@@ -75,3 +77,15 @@ def test_hybrid_couette_md_full(tmp_path, method):
     subprocess.run(args, check=True, capture_output=True, timeout=3600)
     m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
     assert m["max_mean_error"] < 0.05 and m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
+
+
+def test_md_hybrid_refusals_at_check():
+    """At load (`couplet check`): a region thinner than rc + layer, a wall thinner than the reach, a
+    thermostat other than DPD, a relaxation time longer than dt_comm; the case itself loads."""
+    load_case("hybrid-couette-md-fdm")
+    for override, message in (("domains.md.params.box=[10.0, 6.0, 10.0]", "rc \\+ coupling.layer"),
+                              ("domains.md.params.wall_thickness=2.0", "pair reach"),
+                              ("domains.md.params.thermostat=langevin", "DPD thermostat"),
+                              ("coupling.eps=0.002", "relaxation time")):
+        with pytest.raises(ConfigError, match=message):
+            load_case("hybrid-couette-md-fdm", [override])
