@@ -321,3 +321,33 @@ def test_maxwell_buffer_tangential_reset_keeps_the_normal_velocity():
     np.testing.assert_array_equal(p.v[: p.n, 1], v0[:, 1])
     assert not np.any(p.v[: p.n, 0][inside] == v0[:, 0][inside])
     np.testing.assert_array_equal(p.v[: p.n][~inside], v0[~inside])
+
+
+def test_dpd_region_truncated_on_both_sides_runs():
+    """The Triple-Decker's middle layer as configuration: a DPD region [0, 8) with truncation lines at
+    both ends (no frozen wall), least-constraint layers at each, targets 0-0.1 and 0.7-0.8: after 300
+    steps every particle is inside, none gained or lost, each line reflected some, and the bottom and
+    top unit slabs sit below and above the middle of the profile."""
+    from couplet.solvers.dpd.hybrid import make_truncation
+    from couplet.solvers.dpd.simulation import DPDSimulation
+    from couplet.solvers.particles.constraints import Layers
+
+    c = CouplingParams(constraint="least_constraint", bottom="truncation", top="truncation",
+                       bottom_target="u_particle_md")
+    P = Params(box=(6.0, 8.0, 6.0), walls=True, coupling=c)
+    lines, _ = make_truncation(P, 1)
+    sim = DPDSimulation(P, None, seed=1, truncation=lines)
+    assert (sim.walls.y_lo, sim.walls.y_hi) == (0.0, 8.0) and sim.n_total == 864     # no frozen particles
+    lo = make_constraint("least_constraint", (0.0, 1.0), 36.0, 1.0, 1.0, P.dt, line="bottom")
+    hi = make_constraint("least_constraint", (7.0, 8.0), 36.0, 1.0, 1.0, P.dt, line="top")
+    lo.set_target(0.0, 0.1)
+    hi.set_target(0.7, 0.8)
+    sim.constraint = Layers([lo, hi])
+    for _ in range(300):
+        sim.step()
+    p = sim.system.p
+    y, vx = p.x[: p.n_local, 1], p.v[: p.n_local, 0]
+    assert p.n_local == 864 and y.min() >= 0.0 and y.max() < 8.0
+    assert lines[0].crossed > 0 and lines[1].crossed > 0
+    assert vx[y < 1.0].mean() == pytest.approx(0.05, abs=0.05)
+    assert vx[y >= 7.0].mean() == pytest.approx(0.75, abs=0.05)
