@@ -49,8 +49,8 @@ class MDSystem:
         self.system = None
         if several and skin > 0:
             try:
-                self.system = ParticleSystem(comm, self.box, list(periodic), min(2.5, reach), grid=grid, timeout=timeout,
-                                             newton=not bonded, ghost=max(reach + skin, ghost))
+                self.system = ParticleSystem(comm, self.box, list(periodic), min(2.5, reach), grid=grid,
+                                             timeout=timeout, newton=not bonded, ghost=max(reach + skin, ghost))
             except DecompositionError:
                 self.system = None         # too small for ghosts of rc + skin: cells every step
         if self.system is None:
