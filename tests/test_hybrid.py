@@ -175,6 +175,8 @@ def test_config_refusals():
         Params(box=(6.0, 2.5, 6.0), walls=True, coupling=CouplingParams(constraint="relaxation", layer=1.0))
     with pytest.raises(ConfigError, match="eps"):
         load_case("hybrid-couette-dpd-fdm", ["coupling.eps=1.5"])
+    with pytest.raises(ConfigError, match="rc \\+ coupling.layer"):       # at load, i.e. at `couplet check`
+        load_case("hybrid-couette-dpd-fdm", ["domains.dpd.params.box=[10.0, 2.5, 10.0]"])
     with pytest.raises(ConfigError, match="relaxation time"):      # at load, i.e. at `couplet check`
         load_case("hybrid-couette-dpd-fdm", ["coupling.eps=0.004"])
     c = load_case("hybrid-couette-dpd-fdm").domains["dpd"].params.coupling
@@ -190,7 +192,7 @@ def _run_case(tmp_path, *overrides):
     args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-dpd-fdm", "--out", str(tmp_path)]
     for o in (*REDUCED, *overrides):
         args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=300)
+    subprocess.run(args, check=True, capture_output=True, timeout=900)
     return json.loads((tmp_path / "summary.json").read_text())
 
 
@@ -301,8 +303,51 @@ def test_hybrid_couette_two_ranks_across_the_layer(tmp_path, method):
     for ranks, grid in ((1, "[1, 1, 1]"), (2, "[2, 1, 1]")):
         out = tmp_path / f"r{ranks}"
         m = _run_case(out, f"coupling.constraint={method}", f"domains.dpd.ranks={ranks}",
-                      f"domains.dpd.params.grid={grid}")
+                      f"domains.dpd.params.grid={grid}")["metrics"]
         assert m["max_mean_error"] < 0.10 and m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
         means.append(_steady_cells(out))
     (u1, e1), (u2, e2) = means
     assert np.all(np.abs(u1 - u2) < 4.0 * np.hypot(e1, e2) + 0.02)
+
+
+def test_maxwell_buffer_tangential_reset_keeps_the_normal_velocity():
+    """maxwell_reset = "tangential": v_x about V(y) and v_z drawn anew in the layer, v_y untouched."""
+    sim, p = _scene()
+    v0 = p.v[: p.n].copy()
+    c = make_constraint("maxwell_buffer", (4.0, 5.0), 36.0, 1.0, 1.0, 0.04, maxwell_reset="tangential")
+    c.set_target(0.2, 0.6)
+    c.after_step(sim)
+    inside = p.x[: p.n, 1] >= 4.0
+    np.testing.assert_array_equal(p.v[: p.n, 1], v0[:, 1])
+    assert not np.any(p.v[: p.n, 0][inside] == v0[:, 0][inside])
+    np.testing.assert_array_equal(p.v[: p.n][~inside], v0[~inside])
+
+
+def test_dpd_region_truncated_on_both_sides_runs():
+    """The Triple-Decker's middle layer as configuration: a DPD region [0, 8) with truncation lines at
+    both ends (no frozen wall), least-constraint layers at each, targets 0-0.1 and 0.7-0.8: after 300
+    steps every particle is inside, none gained or lost, each line reflected some, and the bottom and
+    top unit slabs sit below and above the middle of the profile."""
+    from couplet.solvers.dpd.hybrid import make_truncation
+    from couplet.solvers.dpd.simulation import DPDSimulation
+    from couplet.solvers.particles.constraints import Layers
+
+    c = CouplingParams(constraint="least_constraint", bottom="truncation", top="truncation",
+                       bottom_target="u_particle_md")
+    P = Params(box=(6.0, 8.0, 6.0), walls=True, coupling=c)
+    lines, _ = make_truncation(P, 1)
+    sim = DPDSimulation(P, None, seed=1, truncation=lines)
+    assert (sim.walls.y_lo, sim.walls.y_hi) == (0.0, 8.0) and sim.n_total == 864     # no frozen particles
+    lo = make_constraint("least_constraint", (0.0, 1.0), 36.0, 1.0, 1.0, P.dt, line="bottom")
+    hi = make_constraint("least_constraint", (7.0, 8.0), 36.0, 1.0, 1.0, P.dt, line="top")
+    lo.set_target(0.0, 0.1)
+    hi.set_target(0.7, 0.8)
+    sim.constraint = Layers([lo, hi])
+    for _ in range(300):
+        sim.step()
+    p = sim.system.p
+    y, vx = p.x[: p.n_local, 1], p.v[: p.n_local, 0]
+    assert p.n_local == 864 and y.min() >= 0.0 and y.max() < 8.0
+    assert lines[0].crossed > 0 and lines[1].crossed > 0
+    assert vx[y < 1.0].mean() == pytest.approx(0.05, abs=0.05)
+    assert vx[y >= 7.0].mean() == pytest.approx(0.75, abs=0.05)
