@@ -24,6 +24,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
+_TWO_LAYER = ["run.t_end=72.0", "coupling.t_equil=20.0", "domains.dpd.params.box=[6.0, 6.0, 6.0]",
+              "domains.fdm.params.channel.y0=3.0", "reference.profile.h=[3.0, 10.0]",
+              "reference.profile.owned.dpd=[0.0, 3.0]", "reference.profile.owned.fdm=[3.0, 13.0]"]
+_THREE = ["run.t_end=72.0", "coupling.t_equil=20.0", "domains.wall.params.box=[6.0, 5.0, 6.0]",
+          "domains.mid.params.box=[6.0, 6.0, 6.0]", "domains.mid.units.origin=[2.0]",
+          "domains.fdm.params.channel.y0=6.0", "domains.fdm.params.channel.L=6.0", "domains.fdm.params.channel.ny=24",
+          "reference.profile.h=[12.0]", "reference.profile.owned.wall=[0.0, 3.0]",
+          "reference.profile.owned.mid=[3.0, 7.0]", "reference.profile.owned.fdm=[6.0, 12.0]"]
+_TRIPLE = ["run.t_end=72.0", "domains.md.params.coupling.t_equil=10.0", "domains.mid.params.coupling.t_equil=20.0",
+           "domains.md.params.box=[6.0, 11.0, 6.0]", "domains.mid.params.box=[6.0, 6.0, 6.0]"]
+
 # Short versions of every case: seconds each, same physics; what is not listed runs as shipped.
 SHORT = {
     "dpd-couette-walls": ["run.t_end=20", "run.t_equil=4", "domains.dpd.params.box=[6.0, 8.0, 6.0]",
@@ -46,6 +57,13 @@ SHORT = {
     "hybrid-poiseuille-dpd-fdm": ["run.t_end=72.0", "coupling.t_equil=20.0", "domains.dpd.params.box=[6.0, 6.0, 6.0]",
                                   "domains.fdm.params.channel.y0=3.0", "domains.fdm.params.channel.L=10.0",
                                   "domains.fdm.params.channel.ny=40", "domains.fdm.params.channel.windows=3"],
+    # the multi-domain channels (tests/test_triple.py's reduced sizes, 10 intervals)
+    "two-layer-couette-dpd-fdm": _TWO_LAYER,
+    "two-layer-poiseuille-dpd-fdm": _TWO_LAYER,
+    "three-domain-couette-dpd-dpd-fdm": _THREE,
+    "three-domain-poiseuille-dpd-dpd-fdm": _THREE,
+    "triple-decker-couette": _TRIPLE,
+    "triple-decker-poiseuille": _TRIPLE,
 }
 # Keys that measure the machine, not the physics.
 TIMING = ("wall", "startup", "coupling", "cpu", "_s", "per_s", "seconds", "time_per")
