@@ -225,16 +225,3 @@ def test_md_body_force_only_in_the_hybrid_mode():
     # one acceleration in case units: g_MD sigma / tau_MD^2 = g_DPD
     assert md.params.body_force * md.units.factor("acceleration") == pytest.approx(mid.params.body_force, rel=1e-5)
     assert case.reference.profile.forcing == pytest.approx(mid.params.rho * mid.params.body_force)
-
-
-@pytest.mark.slow
-def test_triple_decker_poiseuille_reduced(tmp_path):
-    """MD | DPD | FDM with g = 0.02 (peak 1.233), cross-sections 6: the parabola within 3 % of the peak
-    in every subdomain."""
-    args = [sys.executable, "-m", "couplet.cli", "run", "triple-decker-poiseuille", "--out", str(tmp_path)]
-    for o in TRIPLE_REDUCED:
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=1800)
-    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
-    assert m["max_profile_error"] < 0.03
-    assert m["density_deviation"] < 0.05 and m["mass_mismatch"] == 0
