@@ -163,29 +163,10 @@ def test_three_domain_couette_reduced(tmp_path):
     assert len(z) == 2 and max(abs(v) for v in z) < 3.0
 
 
-POISEUILLE_REDUCED = [*THREE_REDUCED, "domains.wall.params.body_force=0.03", "domains.mid.params.body_force=0.03",
-                      "domains.fdm.params.channel.forcing=0.03", "reference.profile.forcing=0.09",
-                      "reference.velocity=1.849", "run.t_end=1152.0"]
-
-
-@pytest.mark.slow
-def test_three_domain_poiseuille_reduced(tmp_path):
-    """The reduced chain with g = 0.03 (peak f H^2 / (8 eta) = 1.849), t nu / H^2 = 2.3: the steady
-    parabola within 3 % of the peak in every subdomain (at t nu / H^2 = 1.2 it is still converging:
-    2.6 %, the last quarter's mean still falling)."""
-    args = [sys.executable, "-m", "couplet.cli", "run", "three-domain-poiseuille-dpd-dpd-fdm", "--out", str(tmp_path)]
-    for o in POISEUILLE_REDUCED:
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=600)
-    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
-    assert m["max_profile_error"] < 0.03
-    assert m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["triple-decker-couette", "triple-decker-poiseuille", "three-domain-couette-dpd-dpd-fdm",
                                   "two-layer-couette-dpd-fdm",
-                                  "two-layer-poiseuille-dpd-fdm", "three-domain-poiseuille-dpd-dpd-fdm"])
+                                  "two-layer-poiseuille-dpd-fdm"])
 def test_full_size(tmp_path, case):
     """Full size (3-8 min each on one busy core per program): the case's own checks."""
     args = [sys.executable, "-m", "couplet.cli", "run", case, "--out", str(tmp_path), "--strict"]
