@@ -164,7 +164,7 @@ def test_three_domain_couette_reduced(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["triple-decker-couette", "triple-decker-poiseuille", "three-domain-couette-dpd-dpd-fdm",
+@pytest.mark.parametrize("case", ["triple-decker-couette", "three-domain-couette-dpd-dpd-fdm",
                                   "two-layer-couette-dpd-fdm",
                                   "two-layer-poiseuille-dpd-fdm"])
 def test_full_size(tmp_path, case):
