@@ -69,6 +69,7 @@ def test_multilayer_couette_case_loads_with_its_reference():
     assert case.domains["dpd"].units.nu * case.domains["dpd"].params.rho == pytest.approx(p.eta[0])
 
 
+@pytest.mark.timeout(900)
 def test_multilayer_couette_reduced(tmp_path):
     """DPD (eta 0.876) on [0, 3] + overlap to 5, FDM (eta 0.438) on [3, 13], U = 2, flux imposition:
     the steady profile within 3 % of U of the two-layer reference in both domains (measured 0.7 %),
@@ -90,6 +91,7 @@ FDM_IN_OWN_UNITS = ["domains.fdm.units.length=2.0", "domains.fdm.units.time=4.0"
 TIMINGS = ("_s", "_per_s", "coupling_share", "cpu")
 
 
+@pytest.mark.timeout(900)
 def test_a_domain_in_its_own_units_gives_the_same_run(tmp_path):
     """The FDM of the reduced two-layer case in units of length 2, time 4 and mass 8 (nu = 0.146 and
     density 3 in them too; every conversion a power of two, so exact): its grid, steps and stress in
@@ -110,6 +112,7 @@ def test_a_domain_in_its_own_units_gives_the_same_run(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_two_layer_poiseuille_reduced(tmp_path):
     """Body force g = 0.01 in both fluids, walls at rest, H = 13 (peak 1.171): the steady profile
     within 5 % of the peak in both domains at this size (measured 2.9 %: one realisation of 540 fluid
@@ -146,6 +149,7 @@ def overlap_continuity(run, origin: float) -> list[float]:
     return out
 
 
+@pytest.mark.timeout(900)
 def test_three_domain_couette_reduced(tmp_path):
     """DPD [0, 4] | DPD [2, 8] (two-sided, placed by its units' origin) | FDM [6, 12], U = 2, 6 x 6
     cross-section, t nu / H^2 = 1.2: the steady profile within 3 % of U in every subdomain (measured
@@ -167,6 +171,7 @@ def test_three_domain_couette_reduced(tmp_path):
 @pytest.mark.parametrize("case", ["triple-decker-couette", "three-domain-couette-dpd-dpd-fdm",
                                   "two-layer-couette-dpd-fdm",
                                   "two-layer-poiseuille-dpd-fdm"])
+@pytest.mark.timeout(3600)
 def test_full_size(tmp_path, case):
     """Full size (3-8 min each on one busy core per program): the case's own checks."""
     args = [sys.executable, "-m", "couplet.cli", "run", case, "--out", str(tmp_path), "--strict"]
@@ -176,6 +181,7 @@ def test_full_size(tmp_path, case):
 TRIPLE_REDUCED = ["domains.md.params.box=[6.0, 11.0, 6.0]", "domains.mid.params.box=[6.0, 6.0, 6.0]"]
 
 
+@pytest.mark.timeout(900)
 def test_triple_decker_couette_runs_each_program_in_its_own_units(tmp_path):
     """Ten exchanges of the chain at cross-sections of 6: the MD (sigma = 0.394, tau = 1.6 case units)
     runs 900 steps and the DPD 180 per exchange of 7.2, the MD's run ends at its own t = 45, and no
