@@ -209,6 +209,7 @@ def test_hybrid_couette_reduced(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 @pytest.mark.parametrize("method", sorted(CONSTRAINTS))
 def test_hybrid_couette_full(tmp_path, method):
     """Full size (H = 28, 3300 particles, t nu/H^2 = 1, 4-5 min on one busy core): the case's own checks."""
@@ -220,6 +221,7 @@ def test_hybrid_couette_full(tmp_path, method):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_hybrid_poiseuille_reduced_flux(tmp_path):
     """Reduced Poiseuille (H = 13, g = 0.0138: peak 1.0): the steady flux within 2 % and the steady
     profile within 5 % of the peak (the transient is lag-limited at this size: g dt_comm = 0.1)."""
@@ -294,6 +296,7 @@ def _steady_cells(run_dir):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 @pytest.mark.parametrize("method", sorted(CONSTRAINTS))
 def test_hybrid_couette_two_ranks_across_the_layer(tmp_path, method):
     """The reduced Couette case with the DPD program on 2 ranks split along x (every rank holds part of

@@ -34,6 +34,7 @@ def test_lj_boundary_pressure_force_integrates_to_the_excess_pressure():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 def test_lj_viscosity_near_nie_et_al():
     """Reverse Poiseuille with a weak DPD thermostat (gamma 0.1, whose own viscosity is about 0.03):
     eta within 10 % of the 2.14 Nie et al. used for LJ at rho 0.81, T 1.1 (a reference value; the
@@ -69,6 +70,7 @@ def test_hybrid_couette_md_reduced(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 @pytest.mark.parametrize("method", ["flux", "least_constraint", "maxwell_buffer", "relaxation"])
 def test_hybrid_couette_md_full(tmp_path, method):
     """Full size (H = 28, 810 atoms, t nu/H^2 = 1): the case's own checks."""
