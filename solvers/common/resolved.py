@@ -8,7 +8,8 @@ It never imports another solver, and no rank re-validates the whole case.
     {"format": FORMAT, "case": NAME, "file": CASE_TOML, "case_dir": DIR,
      "run": {t_end, dt_comm, t_equil, seed, timeout, record, dt_comm_tol, dt_comm_min,
              checkpoint_every, stop_at, restart},
-     "domains": {NAME: {"solver": ..., "ranks": R, "params": {...every default filled in...}}},
+     "domains": {NAME: {"solver": ..., "ranks": R, "params": {...every default filled in...},
+                        "units": {length, time, velocity, mass, origin, nu}  (only where given)}},
      "interfaces": {NAME: {"domains": [A, B], "dim": D, "fields": {F: {"from", "spatial", "temporal"}}}},
      ...}
 
@@ -118,6 +119,7 @@ class DomainEntry:
     solver: str
     ranks: int
     params: dict
+    units: dict | None = None      # [domains.D.units] as validated (solvers/common/units.py); None: case units
 
 
 @dataclass
@@ -130,6 +132,14 @@ class ResolvedCase:
     run: RunConfig
     domains: dict[str, DomainEntry]
     interfaces: dict[str, dict]   # interface name -> its table, samplers as config tables
+    reference_table: dict = field(default_factory=dict)   # [reference] as validated (solvers/common/reference.py)
+
+    @property
+    def reference(self):
+        """The case's [reference] (scales for Re and errors, the steady profile), in case units."""
+        from .reference import parse_reference
+
+        return parse_reference(self.reference_table, Where(self.file).key("reference"))
 
     @classmethod
     def read(cls, path: str | Path) -> "ResolvedCase":
@@ -155,8 +165,10 @@ class ResolvedCase:
         """Build from the plain data of a resolved case (what the launcher writes)."""
         where = Where(data["file"])
         run = parse(RunConfig, data["run"], where.key("run"))
-        domains = {n: DomainEntry(d["solver"], d["ranks"], d["params"]) for n, d in data["domains"].items()}
-        return cls(data["case"], data["file"], Path(data["case_dir"]), run, domains, data.get("interfaces", {}))
+        domains = {n: DomainEntry(d["solver"], d["ranks"], d["params"], d.get("units"))
+                   for n, d in data["domains"].items()}
+        return cls(data["case"], data["file"], Path(data["case_dir"]), run, domains, data.get("interfaces", {}),
+                   data.get("reference", {}))
 
     def domain(self, name: str) -> DomainEntry:
         if name not in self.domains:
@@ -169,6 +181,12 @@ class ResolvedCase:
         if params_cls is None:
             return table
         return parse(params_cls, table, Where(self.file).key("domains").key(domain).key("params"))
+
+    def units(self, domain: str):
+        """The domain's own units (couplet.solvers.common.units.Units; the identity where none given)."""
+        from .units import parse_units
+
+        return parse_units(self.domain(domain).units, Where(self.file).key("domains").key(domain).key("units"))
 
     def interfaces_of(self, domain: str) -> dict[str, InterfaceConfig]:
         """The interfaces that join `domain`, with their samplers built (no other interface is touched)."""

@@ -176,6 +176,14 @@ def ports(params: Params) -> list:
     return coupling_ports(params.coupling)
 
 
+SUPPORTS_UNITS = True     # runs in its own units under [domains.D.units] (solvers/common/units.py)
+
+
+def fluid_properties(params: Params) -> dict:
+    """The mass density its params give (its viscosity is measured, not an input: units.nu)."""
+    return {"rho": params.rho * params.mass}
+
+
 def schedule(p: Params, run, file: str, dt_key: str = "domains.DOMAIN.params.dt"):
     """dt kept; t_end rounded to the nearest step (at least one)."""
     from couplet.solvers.common.schedule import Schedule

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from couplet.solvers.common.output import write_fields
+from couplet.solvers.common.reference import profile_metrics
 from couplet.solvers.particles.boundaries import TruncationLine
 from couplet.solvers.particles.health import StabilityError
 from couplet.solvers.particles.hybrid import ParticleCoupling, check_schedule
@@ -92,12 +93,16 @@ class HybridMD:
         self.md.use_verlet(P.skin > 0)
         self.mobile = np.array([True, False])
         self.constraint = None
+        self.body_force = 0.0           # set to P.body_force for the coupled run (none at rest)
         self.step_count = 0
         self.forces()
 
     def forces(self) -> None:
         md = self.md
         md.forces(self.step_count, self.step_count * self.dt, energy=False)
+        if self.body_force:
+            p = md.p
+            p.f[: p.n_local, 0] += np.where(p.type[: p.n_local] == FLUID, self.body_force, 0.0)
         self.walls.apply(md.p, self.n_fluid)
         if self.constraint is not None:
             self.constraint.forces(self)
@@ -152,6 +157,7 @@ def run_hybrid(ctx) -> dict:
     ex = ParticleCoupling(ctx, sim, c, sim.walls.y_lo, sim.walls.y_hi, area, 1.0, P.T, P.dt, run.seed, "MD")
     sim.constraint = ex.constraint
     equilibrate(sim, int(round(c.t_equil / P.dt)))
+    sim.body_force = P.body_force       # from the coupled run's first step on (its first half-kick has none)
     sim.walls.counts[:] = 0.0
     sim.walls.samples = 0
     n_before = sim.fluid_count()
@@ -196,5 +202,7 @@ def run_hybrid(ctx) -> dict:
                "particle_steps_per_s": steps * n_after / loop_s if loop_s > 0 else float("nan"),
                "wall_force_iterations": float(sim.walls.iterations), "verlet_builds": float(sim.md.builds()),
                **extra}
+    metrics.update(profile_metrics(ctx, ex.centres, times, means))     # against the case's [reference.profile]
+    metrics["density_deviation"] = metrics["density_flatness"]         # the Triple-Decker cases' name for it
     ctx.log.info("md hybrid metrics: %s", metrics)
     return metrics

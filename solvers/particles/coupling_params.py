@@ -92,14 +92,15 @@ def coupling_ports(c: CouplingParams) -> list:
 
     if not c.hybrid:
         return []
+    means = ("velocity", "velocity", "count")           # how units convert them (solvers/common/units.py)
     out = [Port(SEND_PORT, "send", "cell means of v_x over each dt_comm: [mean, standard error"
-                " (-1 for the t = 0 snapshot), samples] at the cell centres", components=3)]
+                " (-1 for the t = 0 snapshot), samples] at the cell centres", components=3, quantity=means)]
     for side in c.truncated:
         out.append(Port(c.target_field(side), "receive", f"the target velocity at the {side} constraint layer's"
                         " edges: a continuum's u, or a peer particle domain's cell means (the mean taken)",
-                        required=True))
+                        required=True, quantity=means))
         out.append(Port(c.stress_field(side), "receive", f"the shear stress at the {side} truncation line"
-                        " (the flux constraint)", required=c.needs_stress))
+                        " (the flux constraint)", required=c.needs_stress, quantity="stress"))
     return out
 
 
