@@ -99,7 +99,7 @@ class Constraint:
     needs = "velocity"            # what the continuum must send: "velocity" or "stress"
 
     def __init__(self, layer, area: float, mass: float, kT: float, dt: float, seed: int = 1, sublayers: int = 4,
-                 line: str = "top", **params):
+                 line: str = "top", rank: int = 0, **params):
         self.y0, self.y1 = float(layer[0]), float(layer[1])
         self.line = line          # the truncation line is the layer's "top" (y1) or "bottom" (y0) edge
         self.flip = line == "bottom"
@@ -107,7 +107,9 @@ class Constraint:
         self.area, self.mass, self.kT, self.dt = float(area), float(mass), float(kT), float(dt)
         self.u_lo = self.u_hi = 0.0
         self.tau = 0.0
-        self.rng = np.random.default_rng([seed, 0xC0DE])
+        # one stream per rank (rank 0 keeps the one-rank stream): equal streams would correlate the
+        # velocities the Maxwell buffer draws in different bricks of the layer
+        self.rng = np.random.default_rng([seed, 0xC0DE] if rank == 0 else [seed, 0xC0DE, rank])
         self.applied = 0          # steps the constraint acted on
 
     def set_target(self, u_lo: float, u_hi: float, tau: float = 0.0) -> None:
@@ -213,10 +215,10 @@ CONSTRAINTS: dict[str, type[Constraint]] = {c.name: c for c in (Relaxation, Maxw
 
 
 def make_constraint(name: str, layer, area, mass, kT, dt, seed=1, eps=0.02, sublayers=4, line="top",
-                    maxwell_reset="all") -> Constraint:
+                    maxwell_reset="all", rank=0) -> Constraint:
     cls = CONSTRAINTS[name]
     extra = {"eps": eps} if cls is Relaxation else {"reset": maxwell_reset} if cls is MaxwellBuffer else {}
-    return cls(layer, area, mass, kT, dt, seed=seed, sublayers=sublayers, line=line, **extra)
+    return cls(layer, area, mass, kT, dt, seed=seed, sublayers=sublayers, line=line, rank=rank, **extra)
 
 
 class Layers:

@@ -94,7 +94,7 @@ class ParticleCoupling:
             lo, hi = ((y_hi - c.layer, y_hi) if side == "top" else (y_lo, y_lo + c.layer))
             con = make_constraint(c.constraint, (lo, hi), area, mass, kT, dt, eps=c.eps, sublayers=c.sublayers,
                                   seed=seed if side == "top" else seed + BOTTOM_SEED, line=side,
-                                  maxwell_reset=c.maxwell_reset)
+                                  maxwell_reset=c.maxwell_reset, rank=sim.dec.rank)
             target, stress = (wired[c.target_field(side)], wired[c.stress_field(side)])
             for name, got in ((c.target_field(side), target), (c.stress_field(side), stress)):
                 if len(got) > 1:
