@@ -33,9 +33,11 @@ class FrameLog:
         self._stamps: dict[tuple[str, int], list[float]] = {}
         self._frames: dict[tuple[str, int], dict[float, dict[int, Frame]]] = {}
         self._names: set[str] = set()
+        self.version = 0            # changes whenever a frame is added or dropped
 
     def add(self, frame: Frame) -> None:
         key = (frame.field, frame.iteration)
+        self.version += 1
         self._names.add(frame.field)
         stamps = self._stamps.setdefault(key, [])
         by_stamp = self._frames.setdefault(key, {})
@@ -72,6 +74,7 @@ class FrameLog:
 
     def forget(self, t: float, keep_latest: bool = False) -> None:
         """Drop frames stamped <= t (optionally keeping each field's latest stamp)."""
+        self.version += 1
         for field, stamps in self._stamps.items():
             n = bisect.bisect_right(stamps, t)
             if keep_latest and n == len(stamps):
@@ -82,6 +85,7 @@ class FrameLog:
 
     def set_memory(self, n: int | None) -> None:
         self.memory = n
+        self.version += 1
         if n is not None:
             for field, stamps in self._stamps.items():
                 while len(stamps) > n:

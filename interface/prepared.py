@@ -44,7 +44,15 @@ class Prepared:
 
     def __call__(self, query, values) -> np.ndarray:
         """Values [m] or [m, k] at `query` from `values` [n] or [n, k] given at the source points."""
-        return self.sampler.operator(self.source, self._query(query)) @ values
+        return self.evaluate(query, self.table(values))
+
+    def table(self, values):
+        """`values` as `evaluate` reads them (computed once per frame by a caller that keeps it)."""
+        return np.asarray(values, dtype=np.float64)
+
+    def evaluate(self, query, table) -> np.ndarray:
+        """Values at `query` from a `table` of the source values."""
+        return self.sampler.operator(self.source, self._query(query)) @ table
 
     def _missing(self, q, rows) -> SamplingError:
         i = int(rows[0])
@@ -62,7 +70,7 @@ class PreparedNearest(Prepared):
         order, self._start = kernels.grid_sort(src3, self._lo, self._h, self._nc)
         self._sorted, self._order = src3[order], order
 
-    def __call__(self, query, values):
+    def evaluate(self, query, values):
         q = self._query(query)
         r = self.sampler.r
         idx, _ = kernels.k_nearest(kernels.pad3(q), self._sorted, self._order, self._start, self._lo, self._h,
@@ -88,13 +96,16 @@ class PreparedRadial(Prepared):
         self._xyz = tuple(np.ascontiguousarray(srt[:, c]) for c in range(3))
         self._reach = max(1, int(np.ceil(self.r / self._h)))
 
-    def __call__(self, query, values):
-        q = self._query(query)
+    def table(self, values):
+        """(the values [n, k] in grid order, whether they were [n, k])."""
         vals = np.asarray(values, dtype=np.float64)
-        vector = vals.ndim == 2
-        table = np.ascontiguousarray(vals.reshape(len(vals), -1)[self._order])   # in grid order
+        return np.ascontiguousarray(vals.reshape(len(vals), -1)[self._order]), vals.ndim == 2
+
+    def evaluate(self, query, table):
+        q = self._query(query)
+        vals, vector = table
         out, missing = _radial(kernels.pad3(q), *self._xyz, self._start, self._lo, self._h, self._nc, self._reach,
-                               self.r, table, self.mode, self.param)
+                               self.r, vals, self.mode, self.param)
         if missing.size:
             raise self._missing(q, missing)
         return out if vector else out[:, 0]

@@ -197,12 +197,12 @@ class Extrapolate(Hold):
     kind = "extrapolate"
 
     def weights(self, stamps, t):
-        idx, w = super().weights(stamps, t)
+        n = len(stamps)
+        if n < 2 or t <= stamps[-1]:
+            return super().weights(stamps, t)
         s1 = stamps[-1]
-        if len(stamps) < 2 or t <= s1:
-            return idx, w
         a = (t - s1) / (s1 - stamps[-2])
-        return np.array([len(stamps) - 1, len(stamps) - 2]), np.array([1.0 + a, -a])
+        return np.array([n - 1, n - 2]), np.array([1.0 + a, -a])
 
 
 TEMPORAL: dict[str, type[TemporalSampler]] = {cls.kind: cls for cls in (

@@ -15,7 +15,6 @@ the samplers see a periodic box (geometry.PeriodicBox).
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 from collections import OrderedDict
@@ -76,6 +75,11 @@ class Uniface:
         self._peer_send_spans: dict[int, list[Span]] = {}
         self._peer_recv_spans: dict[int, list[Span]] = {}
         self._cache: dict[str, OrderedDict] = {}
+        self._moving: set[str] = set()      # fields whose query points have moved (particles)
+        self._queries: list[tuple[np.ndarray, int]] = []     # the last few distinct queries, with their ids
+        self._query_count = 0
+        self._arrivals = 0                  # messages received: a selection of frames holds until one comes
+        self._selected: dict[tuple[str, int], tuple] = {}
         self._closed = False
         self.seconds = {"push": 0.0, "commit": 0.0, "fetch": 0.0, "wait": 0.0}
         self.frames_sent = 0   # frames sent to peer ranks (smart send skips peers outside the spans)
@@ -212,6 +216,7 @@ class Uniface:
     # ------------------------------------------------------------------ receiving
     def _receive(self) -> None:
         for peer, msg in self._ep.poll():
+            self._arrivals += 1
             kind = msg[0]
             if kind == "frame":
                 _, t, payload, k = msg
@@ -243,35 +248,49 @@ class Uniface:
             return self._peer_last
         return np.maximum(self._peer_last, np.nextafter(self._peer_forecast, -math.inf))
 
+    def _missing(self, horizon: float, t: float, frames_only: bool, iteration: int):
+        """(needed peers, their covers, the needed peers not yet covering `horizon`) as far as received."""
+        n = self._ep.remote_size
+        if self._recv_spans:
+            needed = [p for p in range(n) if spans_meet(self._peer_send_spans.get(p), self._recv_spans, t)]
+        else:                               # no receive span: every peer may send (spans_meet)
+            needed = range(n)
+        covered = self._covered(frames_only or iteration > 0)
+        missing = [p for p in needed if covered[p] < horizon or (   # a commit after t ends t's iterations
+            iteration > 0 and covered[p] <= t and self._peer_last_iteration[p] < iteration)]
+        return needed, covered, missing
+
     def _wait(self, horizon: float, t: float, what: str, frames_only: bool = False,
               iteration: int = 0) -> tuple[list[int], float]:
         """Block until every needed peer covers `horizon` (and, where iteration > 0, has committed that
-        iteration at t or any commit after t); return the needed peers and their common cover."""
+        iteration at t or any commit after t); return the needed peers and their common cover. What has
+        arrived already is not polled for again (frames arrive in order: a peer's cover only grows)."""
         t_start = time.perf_counter()
-        deadline, backoff = t_start + self.timeout, Backoff()
-        while True:
-            self._receive()
-            needed = [p for p in range(self._ep.remote_size)
-                      if spans_meet(self._peer_send_spans.get(p), self._recv_spans, t)]
-            covered = self._covered(frames_only or iteration > 0)
-            missing = [p for p in needed if covered[p] < horizon or (   # a commit after t ends t's iterations
-                iteration > 0 and covered[p] <= t and self._peer_last_iteration[p] < iteration)]
-            if not missing:
-                self.seconds["wait"] += time.perf_counter() - t_start
-                return needed, (min(covered[p] for p in needed) if needed else math.inf)
-            finished = [p for p in missing if p in self._peer_done]
-            if finished:
-                p = finished[0]
-                raise PeerFinished(f"{what}: domain {self.peer_domain!r} rank {p} closed interface {self.name!r}"
-                                   f" after its last commit at t = {self._peer_done[p]:g}; it will never commit"
-                                   f" t >= {horizon:g}" + (f" iteration {iteration}" if iteration else ""))
-            if time.perf_counter() > deadline:
-                last = ", ".join(f"rank {p}: {'never' if covered[p] == -math.inf else f'{covered[p]:g}'}"
-                                 for p in missing)
-                raise CouplingTimeout(f"{what}: waited {self.timeout:g} s for domain {self.peer_domain!r} to commit"
-                                      f" t >= {horizon:g}" + (f" iteration {iteration}" if iteration else "")
-                                      + f" on interface {self.name!r}; last commits: {last}")
-            backoff.sleep(self._ep)
+        needed, covered, missing = self._missing(horizon, t, frames_only, iteration)
+        if missing:
+            deadline, backoff = t_start + self.timeout, Backoff()
+            while True:
+                self._receive()
+                needed, covered, missing = self._missing(horizon, t, frames_only, iteration)
+                if not missing:
+                    break
+                finished = [p for p in missing if p in self._peer_done]
+                if finished:
+                    p = finished[0]
+                    raise PeerFinished(f"{what}: domain {self.peer_domain!r} rank {p} closed interface"
+                                       f" {self.name!r} after its last commit at t = {self._peer_done[p]:g}; it"
+                                       f" will never commit t >= {horizon:g}"
+                                       + (f" iteration {iteration}" if iteration else ""))
+                if time.perf_counter() > deadline:
+                    last = ", ".join(f"rank {p}: {'never' if covered[p] == -math.inf else f'{covered[p]:g}'}"
+                                     for p in missing)
+                    raise CouplingTimeout(f"{what}: waited {self.timeout:g} s for domain {self.peer_domain!r} to"
+                                          f" commit t >= {horizon:g}" + (f" iteration {iteration}" if iteration else "")
+                                          + f" on interface {self.name!r}; last commits: {last}")
+                backoff.sleep(self._ep)
+        self.seconds["wait"] += time.perf_counter() - t_start
+        needed = list(needed)
+        return needed, (min(covered[p] for p in needed) if needed else math.inf)
 
     def fetch(self, name: str, points, t: float, spatial: SpatialSampler, temporal: TemporalSampler,
               iteration: int = 0) -> np.ndarray:
@@ -284,52 +303,81 @@ class Uniface:
         if not isinstance(spatial, SpatialSampler) or not isinstance(temporal, TemporalSampler):
             raise ValueError(f"{what}: expected a spatial and a temporal sampler, got {spatial!r}, {temporal!r}")
         stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch"))
-        with self._sampling_context(what, name, t):
+        try:
             idx, weights = temporal.weights(stamps, t)
             groups: dict[Any, list] = {}      # frames on the same points: (weight, frames, values) per stamp
-            for j, w in zip(idx, weights):
+            for j, w in zip(np.asarray(idx).tolist(), np.asarray(weights).tolist()):
                 fs = frames(stamps[j])
                 key = tuple((f.peer, id(f.points)) for f in fs)
                 vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
                 groups.setdefault(key, []).append((w, fs, vals))
             out = None
+            qid = self._query_id(query)
             for key, parts in groups.items():
-                part = self._sample(name, key, query, spatial, parts)
+                part = self._sample(name, key, query, qid, spatial, parts)
                 out = part if out is None else out + part
+        except SamplingError as exc:
+            raise self._sampling_error(exc, what, name, t) from None
         self.seconds["fetch"] += time.perf_counter() - t0
         return out if self._vector.get(name) else out[:, 0]
 
-    @contextlib.contextmanager
-    def _sampling_context(self, what: str, name: str, t: float):
-        """Re-raise a sampler's SamplingError naming the interface, field, time and the stamps held."""
-        try:
-            yield
-        except SamplingError as exc:
-            held = self._log.stamps(name)
-            shown = (f"{held.min():g} .. {held.max():g} ({held.size} stamps)" if held.size else "none")
-            raise SamplingError(f"{what} from domain {self.peer_domain!r} at t = {t:g}: {exc};"
-                                f" stamps held for {name!r}: {shown}") from None
+    def _sampling_error(self, exc: SamplingError, what: str, name: str, t: float) -> SamplingError:
+        """A sampler's SamplingError again, naming the interface, field, time and the stamps held."""
+        held = self._log.stamps(name)
+        shown = (f"{held.min():g} .. {held.max():g} ({held.size} stamps)" if held.size else "none")
+        return SamplingError(f"{what} from domain {self.peer_domain!r} at t = {t:g}: {exc};"
+                             f" stamps held for {name!r}: {shown}")
 
     def _select(self, name: str, t: float, temporal: TemporalSampler, what: str, iteration: int = 0):
+        """(the stamps a fetch at t reads, stamp -> its frames). An explicit coupling's fetches between two
+        exchanges read the same frames: the selection is kept until a message arrives, a frame is
+        dropped or this side commits."""
         tq = t
         if temporal.lagged and self._last_commit is not None:
             tq = min(t, self._last_commit)    # explicit coupling: the peer's data up to my last exchange
+        hit = self._selected.get((name, iteration))
+        if hit is not None and hit[:4] == (temporal, tq, self._arrivals, self._log.version):
+            return hit[4], hit[5]
         needed, cover = self._wait(temporal.horizon(tq), tq, what, temporal.needs_frame_at_horizon, iteration)
         if not self._log.has(name):
             raise ValueError(f"{what}: unknown field {name!r}; domain {self.peer_domain!r} pushed"
                              f" {self._log.fields or 'no fields yet'}")
         lo, hi = temporal.span(tq)
-        return (self._log.stamps(name, lo, min(hi, cover), iteration),
-                lambda s: self._log.at(name, s, iteration))
+        stamps, held = self._log.stamps(name, lo, min(hi, cover), iteration), {}
 
-    def _sample(self, name, key, query, spatial, parts):
+        def frames(s):
+            fs = held.get(s)
+            if fs is None:
+                fs = held[s] = self._log.at(name, s, iteration)
+            return fs
+        self._selected[(name, iteration)] = (temporal, tq, self._arrivals, self._log.version, stamps, frames)
+        return stamps, frames
+
+    def _query_id(self, query: np.ndarray) -> int:
+        """A number for the query points, the same while they come back among the last few queries
+        (one comparison per fetch, whatever the number of frame sets the fetch reads)."""
+        queries = self._queries
+        for i, (q, qid) in enumerate(queries):
+            if _same(q, query):
+                queries.append(queries.pop(i))
+                return qid
+        self._query_count += 1
+        queries.append((query.copy(), self._query_count))
+        del queries[:-4]
+        return self._query_count
+
+    def _sample(self, name, key, query, qid, spatial, parts):
         """The frames' values at the query. A frame set's first query gets the sampling operator, kept
         while that query comes back (fixed points: one mat-vec per fetch). Other queries (points that
         move) go through the sampler prepared once on the frames' points; a frame's values at the last
         few queries are kept, so a fetch at the same points and another time only recombines them.
+        Once a field's queries have moved, its later frame sets get no operator: the first query of
+        a frame set is gone a step later, and building the operator costs several evaluations.
         parts: (weight, frames, values) per stamp of the group."""
         frames = parts[0][1]
-        cache = self._cache.setdefault(name, OrderedDict())
+        cache = self._cache.get(name)
+        if cache is None:
+            cache = self._cache[name] = OrderedDict()
         ckey = (key, id(spatial))
         entry = cache.get(ckey)
         if entry is None or entry["spatial"] is not spatial:
@@ -337,36 +385,46 @@ class Uniface:
             index = None
             if self._periodic is not None:
                 source, index = self._periodic.images(source, spatial.r)
+            fixed = name not in self._moving
             # the entry holds the frames and the sampler, so the ids in its key stay theirs
             entry = cache[ckey] = {"spatial": spatial, "frames": frames, "source": source, "index": index,
-                                   "query": query.copy(), "op": spatial.operator(source, query),
-                                   "prepared": None, "moving": []}
+                                   "query": query.copy() if fixed else None, "qid": qid,
+                                   "op": spatial.operator(source, query) if fixed else None,
+                                   "prepared": None, "moving": OrderedDict(), "tables": {}}
             while len(cache) > 8:
                 cache.popitem(last=False)
         cache.move_to_end(ckey)
         index = entry["index"]
-        if _same(entry["query"], query):
-            vals = _blend(parts)
-            return entry["op"] @ (vals if index is None else vals[index])
-        moving = entry["moving"]      # [(query, {frame values ids: (frames, values at query)})], newest last
-        at = next((i for i, m in enumerate(moving) if _same(m[0], query)), None)
-        if at is None:
+        if entry["op"] is not None:
+            if entry["qid"] == qid or _same(entry["query"], query):
+                entry["qid"] = qid
+                vals = _blend(parts)
+                return entry["op"] @ (vals if index is None else vals[index])
+            self._moving.add(name)
+        moving = entry["moving"]      # query id -> {frame values ids: (frames, values at query)}, newest last
+        results = moving.get(qid)
+        if results is None:
             if entry["prepared"] is None:
                 entry["prepared"] = spatial.prepare(entry["source"])
-            slot = (query.copy(), {})
-            del moving[:-2]
-        else:
-            slot = moving.pop(at)
-        moving.append(slot)
+            results = moving[qid] = {}
+            while len(moving) > 3:
+                moving.popitem(last=False)
+        moving.move_to_end(qid)
+        prepared = entry["prepared"]
         if len(parts) > 1:          # several stamps on these points: one evaluation of their blend
             vals = _blend(parts)
-            return entry["prepared"](query, vals if index is None else vals[index])
-        results = slot[1]
+            return prepared(query, vals if index is None else vals[index])
         w, fs, v = parts[0]
         rkey = tuple(id(f.values) for f in fs)
         hit = results.get(rkey)
         if hit is None:
-            hit = results[rkey] = (fs, entry["prepared"](query, v if index is None else v[index]))
+            tables = entry["tables"]            # the frame's values in the evaluator's order, once
+            table = tables.get(rkey)
+            if table is None:
+                table = tables[rkey] = (fs, prepared.table(v if index is None else v[index]))
+                for old in list(tables)[:-4]:
+                    del tables[old]
+            hit = results[rkey] = (fs, prepared.evaluate(query, table[1]))
             for old in list(results)[:-4]:
                 del results[old]
         return w * hit[1]
@@ -400,8 +458,10 @@ class Uniface:
         temporal = temporal or ExactTime()
         t = self._time(t, what)
         stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch_values"))
-        with self._sampling_context(what, name, t):
+        try:
             idx, _ = temporal.weights(stamps, t)
+        except SamplingError as exc:
+            raise self._sampling_error(exc, what, name, t) from None
         fs = frames(stamps[idx[0]])
         return np.concatenate([f.points if which == 0 else f.values for f in fs])
 
