@@ -1,4 +1,5 @@
 """Declared ports, the solvers' check hooks and the one Schedule: bad wiring fails at `couplet check`."""
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -123,6 +124,36 @@ def test_the_cavity_takes_no_wall_field_for_a_side_it_does_not_couple(tmp_path):
     """A wall_<side> field for a side not in cavity.coupled used to be skipped."""
     with pytest.raises(ConfigError, match=r"fields.wall_top: unknown field 'wall_top'.*no receive port"):
         load_case(cavity_case(tmp_path, ('coupled = ["top"]', "coupled = []")))
+
+
+def heat_case(tmp_path, old, new):
+    text = (Path(__file__).parent.parent / "cases" / "heat-1d-split" / "case.toml").read_text()
+    assert old in text
+    path = tmp_path / "case.toml"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("fields.u_left]", "fields.u_lefft]", "interfaces.split.fields.u_lefft: unknown field 'u_lefft' (did you mean"
+     " 'u_left'?): this domain sends it, but no send port of solver fdm takes it"),
+    ("fields.u_right]", "fields.u_top]", "interfaces.split.fields.u_top: unknown field 'u_top'"),
+    ('left_bc = "interface"', 'left_bc = "dirichlet"', "domain 'right': interfaces.split.fields.u_right: unknown"
+     " field 'u_right': this domain sends it, but no send port of solver fdm takes it. solver fdm has ports:"
+     " send u: u at the interior nodes"),     # a domain with no interface side sends only plain u
+])
+def test_heat_fields_name_the_side_they_feed(tmp_path, capsys, old, new, message):
+    """The heat ports were the pattern u*, which took a misspelled u_lefft (or any u... name)."""
+    out = couplet_check(heat_case(tmp_path, old, new), capsys)
+    assert out.returncode == 2 and message in out.stderr, out.stderr
+
+
+def test_a_heat_interface_side_nothing_feeds_fails_at_load(tmp_path):
+    path = heat_case(tmp_path, "[interfaces.split.fields.u_right]\nfrom = \"right\"",
+                     "[interfaces.split.fields.u]\nfrom = \"left\"")
+    with pytest.raises(ConfigError, match=r"domains.left.params: the interface sides \['right'\] take their"
+                                          r" values from a peer, but 0 interface field\(s\) feed this domain"):
+        load_case(path)
 
 
 def test_wire_refuses_a_field_no_port_takes_even_past_the_loader():

@@ -171,18 +171,28 @@ def ports(params: Params) -> list:
             Port(f"wall_{side}", "receive", f"(u, v) on the {side} wall at its normal- then tangential-value"
                  " points (MACGrid.wall_points), each exchange", components=2, required=True)
             for side in c.coupled]
-    if params.problem == "heat2d":
-        sides = params.heat2d.interface
-        what = "u at the interior nodes"
-        recv = "u of the peer's interior nodes; feeds the interface side its points cover"
-    else:
-        sides = [s for s, bc in (("left", params.left_bc), ("right", params.right_bc)) if bc == "interface"]
-        what = "u at the interior nodes"
-        recv = "u of the peer's interior nodes; feeds the interface side (bc = 'interface') its points cover"
-    out = [Port("u*", "send", what)]
+    # u_<side> names the side it feeds: a domain whose right side is an interface receives u_right and
+    # sends u_left (for its peer's left side); a plain "u" serves either way. Exact names, no pattern:
+    # a misspelled field is refused at load.
+    sides = heat_sides(params)
+    out = [Port("u", "send", "u at the interior nodes")]
+    out += [Port(f"u_{OPPOSITE[s]}", "send", f"u at the interior nodes, for the peer's {OPPOSITE[s]} side")
+            for s in sides]
     if sides:
-        out.append(Port("u*", "receive", f"{recv} (sides {list(sides)})", required=True))
+        out.append(Port("u", "receive", f"u of the peer's interior nodes; feeds the interface side (of {sides})"
+                                        " its points cover"))
+        out += [Port(f"u_{s}", "receive", f"u of the peer's interior nodes for the {s} side") for s in sides]
     return out
+
+
+OPPOSITE = {"left": "right", "right": "left", "bottom": "top", "top": "bottom"}
+
+
+def heat_sides(params: Params) -> list[str]:
+    """The sides of a heat1d / heat2d domain that take their values from a peer."""
+    if params.problem == "heat2d":
+        return list(params.heat2d.interface)
+    return [s for s, bc in (("left", params.left_bc), ("right", params.right_bc)) if bc == "interface"]
 
 
 def heat1d_schedule(p: Params, run, file: str, dt_key: str):
@@ -233,6 +243,14 @@ def check(case, domain: str) -> None:
     p, where = dom.params, f"{case.file}: domains.{domain}"
     if p.problem in ("heat1d", "heat2d") and dom.ranks != 1:
         raise ConfigError(f"{where}.ranks: the {p.problem} FDM solver runs on 1 rank, got {dom.ranks}")
+    if p.problem in ("heat1d", "heat2d"):
+        fed = [f for iface in case.interfaces.values() if domain in iface.domains
+               for f, cfg in iface.fields.items() if cfg.source != domain]
+        sides = heat_sides(p)
+        if len(fed) < len(sides):
+            raise ConfigError(f"{where}.params: the interface sides {sides} take their values from a peer, but"
+                              f" {len(fed)} interface field(s) feed this domain ({fed}); add a field"
+                              f" u_<side> with from = the peer for each side")
     if p.problem == "heat1d":
         heat1d_schedule(p, case.run, case.file, f"domains.{domain}.params.dt")
         if case.run.dt_comm_tol is not None:      # the adaptive interval: the peers' latest data, extrapolated

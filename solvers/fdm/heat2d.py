@@ -92,7 +92,7 @@ def run_heat2d(ctx) -> dict:
     X, Y = np.meshgrid(solver.x, solver.y, indexing="ij")
     interior = np.c_[X[1:-1, 1:-1].ravel(), Y[1:-1, 1:-1].ravel()]
     edge_points = {s: np.c_[X[_EDGES[s]].ravel(), Y[_EDGES[s]].ravel()] for s in p.interface}
-    wired = wire(ctx, ports(ctx.params))["u*"]
+    wired = [w for ws in wire(ctx, ports(ctx.params)).values() for w in ws]
     sends = [(w.uniface, w.field) for w in wired if w.port.direction == "send"]
     receives = {w.field: (w.uniface, w.config) for w in wired if w.port.direction == "receive"}
 

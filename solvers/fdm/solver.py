@@ -1,8 +1,8 @@
 """The FDM solver program: one part of a 1D heat problem, coupled at its interface sides.
 
 Each exchange pushes this domain's interior nodes as every field the case
-says this domain sends (port u*), and fetches every field the peer sends
-(port u*) at the boundary nodes marked "interface". Without run.dt_comm the domains exchange
+says this domain sends (ports u, u_<side>), and fetches every field the peer sends
+(ports u, u_<side>) at the boundary nodes marked "interface". Without run.dt_comm the domains exchange
 every step at the current time (both need the same dt; the split then
 reproduces the single-domain scheme exactly). With run.dt_comm they exchange
 every dt_comm and the boundary data lag by one interval, interpolated in time
@@ -134,8 +134,8 @@ def _controller(ctx, dt: float):
 def _links(ctx, wired, sides, x, t0: float = 0.0):
     """Per interface: (uniface, [(field, config, boundary node)] it receives).
 
-    A received field (port u*) feeds the interface side whose boundary node lies inside the span of
-    the points the peer pushed at t0 (the start, or the checkpoint a restart continues from)."""
+    A received field (port u or u_<side>) feeds the interface side whose boundary node lies inside the
+    span of the points the peer pushed at t0 (the start, or the checkpoint a restart continues from)."""
     open_sides = {node for node, bc in sides.values() if bc == "interface"}
     links = {}
     for w in wired:
