@@ -191,6 +191,26 @@ def test_what_a_solver_would_refuse_after_launch_fails_at_load(case, overrides, 
         load_case(case, overrides)
 
 
+@pytest.mark.parametrize("case, overrides, message", [
+    # SPH: the constrained layer fetches between exchanges (was LayerConstraint's, after launch)
+    ("sph-couette-transient", ['interfaces.hybrid.fields.state_coarse.temporal={kind="exact"}'],
+     "interfaces.hybrid.fields.state_coarse.temporal: an SPH sub-domain fetches the other's data between"
+     " exchanges, so the temporal sampler must be one of explicit coupling"),
+    # FEM: the split of the mesh (was Split.make's, after launch)
+    ("robin-robin-poisson", ["domains.left.params.coupling.split=0.33", "domains.right.params.coupling.split=0.33"],
+     "domains.left.params.coupling: the right end of the left sub-domain, x = 0.33, is not on a mesh line"),
+    ("robin-robin-poisson", ["domains.left.params.coupling.split=2.5", "domains.right.params.coupling.split=2.5"],
+     "domains.left.params.coupling: the sub-domains [0, 2.5] and [2.5, 2] must lie inside [0, 2]"),
+])
+def test_couplet_check_refuses_what_the_programs_refused_after_launch(case, overrides, message, capsys):
+    from couplet.cli import main
+
+    argv = ["check", case] + [a for o in overrides for a in ("--set", o)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and f"cases/{case}/case.toml" in err, err
+
+
 def test_channel_checks_at_load():
     base = {"run": {"t_end": 0.05}, "domains": {"c": {"solver": "fdm", "params": {"problem": "channel",
                                                                                     "channel": {"ny": 16}}}}}

@@ -112,9 +112,7 @@ def run_heat2d(ctx) -> dict:
             raise ConfigError(f"{where}.interface: field {name!r} covers {len(fed)} of the sides {p.interface};"
                               " expected exactly one")
         feeds[fed[0]] = (uniface, name, cfg)
-    missing = set(p.interface) - set(feeds)
-    if missing:
-        raise ConfigError(f"{where}.interface: no interface field feeds the sides {sorted(missing)}")
+    # every side is fed: at least as many fields as sides (config.check), each feeding a side of its own
     ctx.started()
     t = 0.0
     for k in range(steps):

@@ -149,7 +149,5 @@ def _links(ctx, wired, sides, x, t0: float = 0.0):
                               f" one side of domain {ctx.domain!r} with bc = 'interface' (it covers {len(fed)})")
         open_sides.discard(fed[0])
         links.setdefault(w.uniface.name, (w.uniface, []))[1].append((w.field, w.config, fed[0]))
-    if open_sides:
-        raise ConfigError(f"{ctx.case.file}: domains.{ctx.domain}.params: a side has bc = 'interface'"
-                          " but no interface field feeds it")
+    # every side is fed: at least as many fields as sides (config.check), each feeding a side of its own
     return list(links.values())

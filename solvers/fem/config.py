@@ -238,6 +238,31 @@ def check(case, domain: str) -> None:
                               " both sides of the coupling need the same value")
     if mine.coupling.role in ("dirichlet", "neumann"):
         dn_schedule(mine, case.run, case.file, f"domains.{domain}.params.time.dt")
+    else:
+        c = mine.coupling
+        try:
+            split_lines(mine.mesh.x, mine.mesh.nx, c.split, c.overlap if c.role == "schwarz" else 0.0)
+        except ValueError as exc:
+            raise ConfigError(f"{where}.params.coupling: {exc}") from None
+
+
+def split_lines(x: tuple[float, float], nx: int, split: float | None, overlap: float):
+    """(a, b, ia, ib) of a split 1D mesh: the left sub-domain [x0, a] ends at cell ia, the right [b, x1]
+    starts at cell ib (a - b = overlap, centred on split, else on the middle); ValueError unless both
+    keep cells and a, b lie on mesh lines."""
+    x0, x1 = x
+    h = (x1 - x0) / nx
+    s = 0.5 * (x0 + x1) if split is None else split
+    a, b = s + 0.5 * overlap, s - 0.5 * overlap
+    if not (x0 < b <= a < x1):
+        raise ValueError(f"the sub-domains [{x0:g}, {a:g}] and [{b:g}, {x1:g}] must lie inside [{x0:g}, {x1:g}]"
+                         " and each keep some cells (check coupling.split and coupling.overlap)")
+    ia, ib = (a - x0) / h, (b - x0) / h
+    for name, v, end in (("right end of the left", ia, a), ("left end of the right", ib, b)):
+        if abs(v - round(v)) > 1e-6:
+            raise ValueError(f"the {name} sub-domain, x = {end:g}, is not on a mesh line (cell width {h:g});"
+                             " coupling.split +- coupling.overlap/2 must be multiples of the cell width")
+    return a, b, int(round(ia)), int(round(ib))
 
 
 def dn_schedule(p: Params, run, file: str, dt_key: str):

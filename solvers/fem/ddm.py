@@ -37,6 +37,7 @@ from couplet.interface.algorithms import ConvergenceMonitor
 
 from .exchange import Exchange
 from .expr import Expression
+from .config import split_lines
 from .mesh import rectangle
 from .problem import BC, DirichletSolve, Discretization, ScalarFEM, laplace, load, solve_steady
 
@@ -57,19 +58,8 @@ class Split:
 
     @classmethod
     def make(cls, x: tuple[float, float], nx: int, split: float | None, overlap: float) -> "Split":
-        x0, x1 = x
-        h = (x1 - x0) / nx
-        s = 0.5 * (x0 + x1) if split is None else split
-        a, b = s + 0.5 * overlap, s - 0.5 * overlap
-        if not (x0 < b <= a < x1):
-            raise ValueError(f"the sub-domains [{x0:g}, {a:g}] and [{b:g}, {x1:g}] must lie inside [{x0:g}, {x1:g}]"
-                             " and each keep some cells (check coupling.split and coupling.overlap)")
-        ia, ib = (a - x0) / h, (b - x0) / h
-        for name, v, end in (("right end of the left", ia, a), ("left end of the right", ib, b)):
-            if abs(v - round(v)) > 1e-6:
-                raise ValueError(f"the {name} sub-domain, x = {end:g}, is not on a mesh line (cell width {h:g});"
-                                 " coupling.split +- coupling.overlap/2 must be multiples of the cell width")
-        return cls(x0, x1, nx, a, b, int(round(ia)), int(round(ib)))
+        a, b, ia, ib = split_lines(x, nx, split, overlap)     # checked at load (config.check)
+        return cls(x[0], x[1], nx, a, b, ia, ib)
 
     def extent(self, side: str) -> tuple[tuple[float, float], int]:
         return ((self.x0, self.a), self.ia) if side == "left" else ((self.b, self.x1), self.nx - self.ib)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from couplet.interface.errors import ConfigError
 from couplet.solvers.common.ports import wire
 
 from couplet.interface.algorithms import ConvergenceMonitor
@@ -99,10 +98,7 @@ def run_split(ctx, link: Exchange, peer: str, where: str) -> dict:
 
     p = ctx.params
     c = p.coupling
-    try:
-        split = Split.make(p.mesh.x, p.mesh.nx, c.split, c.overlap if c.role == "schwarz" else 0.0)
-    except ValueError as exc:
-        raise ConfigError(f"{where}.params.coupling: {exc}") from None
+    split = Split.make(p.mesh.x, p.mesh.nx, c.split, c.overlap if c.role == "schwarz" else 0.0)  # checked at load
     art = BC("dirichlet") if c.role == "schwarz" else BC("robin", None, c.gamma1 if c.side == "left" else c.gamma2)
     sub = SubDomain(p, c.side, split, art)
     label = (f"{c.method} Schwarz, overlap {c.overlap:g}" if c.role == "schwarz"

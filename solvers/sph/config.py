@@ -205,6 +205,20 @@ def ports(params: Params) -> list:
     return out
 
 
+def checkpoint_steps(p: Params, dt: float, where: str) -> int:
+    """params.checkpoint_every in steps of dt (0: no checkpoints); a ConfigError unless whole. Checked at
+    load where dt is given, by the program where dt is the automatic one."""
+    from couplet.interface.errors import ConfigError
+
+    if p.checkpoint_every is None:
+        return 0
+    every = p.checkpoint_every / dt
+    if abs(every - round(every)) > 1e-6 * every or round(every) < 1:
+        raise ConfigError(f"{where}.params.checkpoint_every = {p.checkpoint_every:g} must be a whole number"
+                          f" of steps dt = {dt:g}")
+    return int(round(every))
+
+
 def schedule(p: Params, dt: float, run, file: str, dt_key: str):
     """dt (given or automatic) kept: t_end and run.dt_comm must be whole numbers of steps."""
     from couplet.solvers.common.schedule import Schedule
@@ -227,11 +241,7 @@ def check(case, domain: str) -> None:
         raise ConfigError(f"{where}: has an interface but its region does not end inside the problem box")
     if p.dt is not None:
         schedule(p, p.dt, case.run, case.file, f"domains.{domain}.params.dt")
-        if p.checkpoint_every is not None:
-            every = p.checkpoint_every / p.dt
-            if abs(every - round(every)) > 1e-6 * every or round(every) < 1:
-                raise ConfigError(f"{where}.params.checkpoint_every = {p.checkpoint_every:g} must be a whole number"
-                                  f" of steps dt = {p.dt:g}")
+        checkpoint_steps(p, p.dt, where)
     if not coupled(p):
         return
     if case.run.dt_comm is None:
@@ -242,6 +252,13 @@ def check(case, domain: str) -> None:
                               " domain (a coupled one also holds the other program's frames and its insertion"
                               " accounts)")
     received = [f for i in case.interfaces_of(domain).values() for f, cfg in i.fields.items() if cfg.source != domain]
+    for iname, iface in case.interfaces_of(domain).items():
+        for f, cfg in iface.fields.items():
+            if cfg.source != domain and not getattr(cfg.temporal, "lagged", False):
+                raise ConfigError(f"{case.file}: interfaces.{iname}.fields.{f}.temporal: an SPH sub-domain fetches"
+                                  " the other's data between exchanges, so the temporal sampler must be one of"
+                                  " explicit coupling: kind = 'extrapolate' (linear, from the last two exchanges)"
+                                  f" or 'hold' (the last one); got {cfg.temporal!r}")
     senders = {kind: [f for f in received if f.startswith(pres)]
                for kind, pres in (("velocity", ("state", "v", "u")), ("density", ("state", "rho")))}
     for kind, fields in senders.items():

@@ -61,21 +61,6 @@ from .physics import BUFFER, FLUID
 
 assert (FLUID, BUFFER) == (0, 1)       # classify_rows writes these
 
-PRESSURE_CORRECTIONS = ("density", "normal", "none")
-
-
-def field_role(name: str) -> str:
-    """What an interface field carries, from its name: "state..." velocity and mass density in one
-    field ([n, dim + 1]: one fetch serves both constraints), "v..."/"u..." velocity, "rho..." density."""
-    if name.startswith("state"):
-        return "state"
-    if name.startswith("rho"):
-        return "density"
-    if name.startswith("v") or name.startswith("u"):
-        return "velocity"
-    raise ConfigError(f"interface field {name!r}: the SPH solver sends and receives fields named state..."
-                      " (velocity and density), v... or u... (velocity) and rho... (density)")
-
 
 class MassLedger:
     """Mass through the truncation lines c of one sub-domain: insertion points along c with their
@@ -183,39 +168,18 @@ class LayerConstraint:
         """links: [(uniface, {field: role} sent, {role: (field, FieldConfig)} received)]."""
         self.region, self.links, self.where, self.ledger = region, links, where, ledger
         self.push_band = np.inf if push_band is None else float(push_band)
-        recv = {}
+        recv = {}             # the fields, temporal samplers and roles: checked at load (config.check)
         for uniface, _, receives in links:
             for role, (name, cfg) in receives.items():
-                if not getattr(cfg.temporal, "lagged", False):
-                    raise ConfigError(f"{where}: interfaces.{uniface.name}.fields.{name}.temporal: an SPH sub-domain"
-                                      " fetches the other's data between exchanges, so the temporal sampler must be"
-                                      " one of explicit coupling: kind = 'extrapolate' (linear, from the last two"
-                                      f" exchanges) or 'hold' (the last one); got {cfg.temporal!r}")
                 for r in (("velocity", "density") if role == "state" else (role,)):
-                    if r in recv:
-                        raise ConfigError(f"{where}: two interface fields send this sub-domain its {r}")
                     recv[r] = (uniface, name, cfg, role == "state")
-        if "velocity" not in recv:
-            raise ConfigError(f"{where}: a coupled SPH sub-domain needs the velocity of the other sub-domain"
-                              " (an interface field named state... or v... with from = the other domain)")
         self.recv = recv
-        if pressure_correction not in PRESSURE_CORRECTIONS:
-            raise ConfigError(f"{where}.params.pressure_correction: expected one of {list(PRESSURE_CORRECTIONS)},"
-                              f" got {pressure_correction!r}")
         self.correction = pressure_correction
         self.use_density = "density" in recv          # the mass flux through c uses the peer's density
-        if pressure_correction == "density" and not self.use_density:
-            raise ConfigError(f"{where}.params.pressure_correction = 'density' needs the other sub-domain's density"
-                              " (an interface field named state... or rho... from the other domain); or set"
-                              " pressure_correction = 'normal' or 'none'")
-        if pressure_correction == "normal":
-            if region.buffer < rc * (1 - 1e-9):
-                raise ConfigError(f"{where}.params.buffer = {region.buffer:g}: pressure_correction = 'normal'"
-                                  f" needs the constrained layer at least rc = {rc:g} wide (free particles"
-                                  " must have complete neighbourhoods)")
-            if dim != 2 or kT > 0:
-                raise ConfigError(f"{where}.params.pressure_correction = 'normal' is implemented for deterministic"
-                                  " 2D SPH (problem.kT = 0)")
+        if pressure_correction == "normal" and region.buffer < rc * (1 - 1e-9):
+            raise ConfigError(f"{where}.params.buffer = {region.buffer:g}: pressure_correction = 'normal'"
+                              f" needs the constrained layer at least rc = {rc:g} wide (free particles"
+                              " must have complete neighbourhoods)")
         # the column of each role in its field's values: state = [v (dim), rho]
         self._col = {role: (dim if role == "density" and state else 0) for role, (_, _, _, state) in recv.items()}
         self._normals = np.zeros((0, 3))

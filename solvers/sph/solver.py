@@ -24,7 +24,7 @@ from couplet.solvers.particles.health import StabilityError
 
 from . import analytic, checkpoint, output
 from .build import build
-from .config import Problem, ports, schedule
+from .config import Problem, checkpoint_steps, ports, schedule
 from .physics import FLUID
 
 
@@ -63,13 +63,7 @@ def run(ctx) -> dict:
     sched = schedule(p, setup.dt, ctx.run, ctx.case.file, f"domains.{ctx.domain}.params.dt")
     total, per = sched.steps, (sched.per_exchange if sched.windowed else 0)
     coupled = setup.region.coupled    # interface, dt_comm and checkpoints against it: config.check, at load
-    every_ckpt = 0
-    if p.checkpoint_every is not None:
-        every_ckpt = p.checkpoint_every / setup.dt
-        if abs(every_ckpt - round(every_ckpt)) > 1e-6 * every_ckpt or round(every_ckpt) < 1:
-            raise ConfigError(f"{where}.params.checkpoint_every = {p.checkpoint_every:g} must be a whole number"
-                              f" of steps dt = {setup.dt:g}")
-        every_ckpt = int(round(every_ckpt))
+    every_ckpt = checkpoint_steps(p, setup.dt, where)      # at load where dt is given (config.check)
     coupling = setup.constraint
     sysm.start()
     t1 = time.time()
