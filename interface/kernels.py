@@ -138,6 +138,20 @@ def _gaps(q, lo, h, c, reach, nc, pad, out):
     return first, last
 
 
+@njit(cache=True, error_model="numpy", fastmath=FAST, inline="always")
+def strip_d2(xs, ys, zs, a, b, qx, qy, qz, tmp):
+    """tmp[:b - a] = squared distances of the sorted points a..b-1 to the query (on slices, so the
+    loop vectorises: 3x faster than indexing xs[p])."""
+    sx = xs[a:b]
+    sy = ys[a:b]
+    sz = zs[a:b]
+    for t in range(b - a):
+        dx = sx[t] - qx
+        dy = sy[t] - qy
+        dz = sz[t] - qz
+        tmp[t] = dx * dx + dy * dy + dz * dz
+
+
 @njit(cache=True, error_model="numpy", fastmath=FAST)
 def _strips(qx, qy, qz, start, lo, h, nc, reach, r2, out, gx, gy):
     """Fill `out` with the ranges of sorted points that can lie within r of the query.
@@ -218,14 +232,7 @@ def _fill(query3, i0, xs, ys, zs, order, start, lo, h, nc, reach, r2, ind, dd, i
         for s in range(ns):
             a = strips[s, 0]
             b = strips[s, 1]
-            sx = xs[a:b]  # slices: the loop then vectorises (3x faster than indexing xs[p])
-            sy = ys[a:b]
-            sz = zs[a:b]
-            for t in range(b - a):
-                dx = sx[t] - qx
-                dy = sy[t] - qy
-                dz = sz[t] - qz
-                tmp[t] = dx * dx + dy * dy + dz * dz
+            strip_d2(xs, ys, zs, a, b, qx, qy, qz, tmp)
             so = order[a:b]
             for t in range(b - a):  # a branch is as fast as branch-free compaction here (measured)
                 if tmp[t] < r2:

@@ -144,14 +144,7 @@ def _radial(q, xs, ys, zs, start, lo, h, nc, reach, r, vals, mode, param):
         for s in range(ns):
             a = strips[s, 0]
             b = strips[s, 1]
-            sx = xs[a:b]
-            sy = ys[a:b]
-            sz = zs[a:b]
-            for t in range(b - a):
-                dx = sx[t] - qx
-                dy = sy[t] - qy
-                dz = sz[t] - qz
-                tmp[t] = dx * dx + dy * dy + dz * dz
+            kernels.strip_d2(xs, ys, zs, a, b, qx, qy, qz, tmp)
             for t in range(b - a):
                 if tmp[t] < r2:
                     idx[cnt] = a + t

@@ -80,7 +80,22 @@ class Exact(TemporalSampler):
         return np.array([best]), np.ones(1)
 
 
-class Sum(TemporalSampler):
+class _Window(TemporalSampler):
+    """A sampler of the frames stamped in [t - before, t + after], (before, after) = self.reach();
+    a fetch waits for the frames up to t + after."""
+
+    def reach(self) -> tuple[float, float]:
+        raise NotImplementedError
+
+    def horizon(self, t):
+        return t + self.reach()[1]
+
+    def span(self, t):
+        before, after = self.reach()
+        return (t - before, t + after)
+
+
+class Sum(_Window):
     """Sum of all frames stamped in [t - lower, t + upper] (e.g. accumulated fluxes)."""
 
     kind = "sum"
@@ -89,11 +104,8 @@ class Sum(TemporalSampler):
         self.lower = _nonneg(f"{type(self).__name__}: lower", lower)
         self.upper = _nonneg(f"{type(self).__name__}: upper", upper)
 
-    def horizon(self, t):
-        return t + self.upper
-
-    def span(self, t):
-        return (t - self.lower, t + self.upper)
+    def reach(self):
+        return self.lower, self.upper
 
     def _inside(self, stamps, t):
         lo, hi = self.span(t)
@@ -143,7 +155,7 @@ class Linear(TemporalSampler):
         return np.array([after - 1, after]), np.array([1.0 - a, a])
 
 
-class Gauss(TemporalSampler):
+class Gauss(_Window):
     """Gaussian-weighted average of frames within t +- cutoff; sigma is the standard deviation."""
 
     kind = "gauss"
@@ -154,11 +166,8 @@ class Gauss(TemporalSampler):
             raise ValueError("Gauss: sigma must be > 0")
         self.cutoff = _nonneg("Gauss: cutoff", 3.0 * self.sigma if cutoff is None else cutoff)
 
-    def horizon(self, t):
-        return t + self.cutoff
-
-    def span(self, t):
-        return (t - self.cutoff, t + self.cutoff)
+    def reach(self):
+        return self.cutoff, self.cutoff
 
     def weights(self, stamps, t):
         lo, hi = self.span(t)

@@ -1,6 +1,7 @@
 """Case loading and validation: every error names the file, the key and what was expected."""
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -14,33 +15,7 @@ def write(tmp_path, text):
     return path
 
 
-BASE = """
-[run]
-t_end = 0.01
-[domains.left]
-solver = "fdm"
-[domains.left.params]
-x = [0.0, 0.5]
-nx = 8
-right_bc = "interface"
-[domains.right]
-solver = "fdm"
-[domains.right.params]
-x = [0.5, 1.0]
-nx = 8
-left_bc = "interface"
-[interfaces.split]
-domains = ["left", "right"]
-dim = 1
-[interfaces.split.fields.u]
-from = "left"
-spatial = { kind = "exact" }
-temporal = { kind = "exact" }
-[interfaces.split.fields.u_right]
-from = "right"
-spatial = { kind = "exact" }
-temporal = { kind = "exact" }
-"""
+BASE = (Path(__file__).parent / "data" / "split-heat.toml").read_text()
 
 
 def test_base_case_loads_with_defaults(tmp_path):

@@ -142,15 +142,18 @@ def test_points_sent_once_and_operator_reused():
     assert calls == [50]   # six frames, two fetches: one neighbour search
 
 
+def send_one_frame(hub, src, vals, uri="inproc://a/x", dim=2, linger=0.0):
+    """One domain of an interface (uri): field f = vals at the points src, one commit at t = 0, then
+    `linger` seconds alive but silent before it closes."""
+    u = Uniface(uri, dim=dim, hub=hub)
+    u.push("f", src, vals)
+    u.commit(0.0)
+    threading.Event().wait(linger)
+    u.close()
+
+
 def test_timeout_names_interface_field_time_and_last_commit():
     hub = Hub()
-
-    def silent():
-        u = Uniface("inproc://quiet/link", dim=1, hub=hub)
-        u.push("f", [0.0], 1.0)
-        u.commit(0.0)
-        threading.Event().wait(1.0)
-        u.close()
 
     def waiting():
         u = Uniface("inproc://loud/link", dim=1, hub=hub, timeout=0.3)
@@ -160,17 +163,11 @@ def test_timeout_names_interface_field_time_and_last_commit():
         assert "'link'" in msg and "'f'" in msg and "t >= 2" in msg and "'quiet'" in msg and "rank 0: 0" in msg
         u.close()
 
-    run_domains((silent, ()), (waiting, ()))
+    run_domains((send_one_frame, (hub, [0.0], 1.0, "inproc://quiet/link", 1, 1.0)), (waiting, ()))
 
 
 def test_peer_that_closed_is_reported_without_waiting_for_the_timeout():
     hub = Hub()
-
-    def early():
-        u = Uniface("inproc://early/link", dim=1, hub=hub)
-        u.push("f", [0.0], 1.0)
-        u.commit(0.0)
-        u.close()
 
     def late():
         u = Uniface("inproc://late/link", dim=1, hub=hub, timeout=30)
@@ -178,7 +175,7 @@ def test_peer_that_closed_is_reported_without_waiting_for_the_timeout():
             u.fetch("f", [0.0], 1.0, spatial.Exact(), temporal.Exact())
         u.close()
 
-    run_domains((early, ()), (late, ()), timeout=10)
+    run_domains((send_one_frame, (hub, [0.0], 1.0, "inproc://early/link", 1)), (late, ()), timeout=10)
 
 
 @pytest.fixture
@@ -314,12 +311,6 @@ def test_moving_query_points_go_through_the_prepared_sampler():
     src = np.random.default_rng(2).random((400, 2))
     vals = np.c_[np.sin(3 * src[:, 0]), src[:, 1]]
 
-    def sender():
-        u = Uniface("inproc://a/x", dim=2, hub=hub)
-        u.push("f", src, vals)
-        u.commit(0.0)
-        u.close()
-
     def receiver():
         u = Uniface("inproc://b/x", dim=2, hub=hub)
         sampler, rng = Counting(0.2), np.random.default_rng(3)
@@ -332,7 +323,7 @@ def test_moving_query_points_go_through_the_prepared_sampler():
             np.testing.assert_array_equal(again, got)
         u.close()
 
-    run_domains((sender, ()), (receiver, ()))
+    run_domains((send_one_frame, (hub, src, vals)), (receiver, ()))
     assert ops == [30] and preps == [400]
 
 
@@ -376,12 +367,6 @@ def test_periodic_box_samples_across_the_faces():
     query = np.array([[0.01, 0.5], [1.99, 0.4], [1.0, 0.5], [0.05, 0.02]])
     r, sigma = 0.2, 0.07
 
-    def sender():
-        u = Uniface("inproc://a/x", dim=2, hub=hub)
-        u.push("f", src, vals)
-        u.commit(0.0)
-        u.close()
-
     def receiver():
         u = Uniface("inproc://b/x", dim=2, hub=hub)
         u.set_periodic((0.0, 0.0), (2.0, 1.0), (True, False))
@@ -392,7 +377,7 @@ def test_periodic_box_samples_across_the_faces():
             u.set_periodic((0, 0, 0), (1, 1, 1), (True, True, True))
         u.close()
 
-    run_domains((sender, ()), (receiver, ()))
+    run_domains((send_one_frame, (hub, src, vals)), (receiver, ()))
     images = np.concatenate([src, src + [2.0, 0.0], src - [2.0, 0.0]])
     for q, out in ((query, got["fixed"]), (query + [0.005, 0.0], got["moved"])):
         d2 = ((q[:, None, :] - images[None, :, :]) ** 2).sum(-1)
