@@ -4,12 +4,12 @@ push(field, points, values) stages data; commit(t) sends everything staged,
 stamped t, to every peer rank whose receive span meets this rank's send span;
 fetch(field, points, t, spatial, temporal) waits until every peer it needs has
 committed far enough for the temporal sampler, then samples the stored frames.
-The sampling operator of a frame set is cached, so frames whose points did not
-move (sent once, then flagged as unchanged) cost one sparse mat-vec each; when
-the query points move instead (particles fetching at their own positions), the
-sampler is prepared once on the frame's points (prepared.py) and each frame's
-values at the last query are kept, so fetches at the same points and another
-time only recombine them. commit(t, iteration=k) stamps the iterations of an
+A query is answered by the sampler prepared once on the frames' points
+(prepared.py), and each frame's values at the last few queries are kept, so
+fetches at the same points and another time only recombine them (particles
+fetching at their own positions). A query that comes back for new values on
+unmoved frame points (sent once, then flagged as unchanged) gets the sampling
+operator of that frame set: one sparse mat-vec per fetch from then on. commit(t, iteration=k) stamps the iterations of an
 implicit coupling window; fetch(..., iteration=k) reads them. set_periodic makes
 the samplers see a periodic box (geometry.PeriodicBox).
 """
@@ -75,7 +75,6 @@ class Uniface:
         self._peer_send_spans: dict[int, list[Span]] = {}
         self._peer_recv_spans: dict[int, list[Span]] = {}
         self._cache: dict[str, OrderedDict] = {}
-        self._moving: set[str] = set()      # fields whose query points have moved (particles)
         self._queries: list[tuple[np.ndarray, int]] = []     # the last few distinct queries, with their ids
         self._query_count = 0
         self._arrivals = 0                  # messages received: a selection of frames holds until one comes
@@ -367,12 +366,11 @@ class Uniface:
         return self._query_count
 
     def _sample(self, name, key, query, qid, spatial, parts):
-        """The frames' values at the query. A frame set's first query gets the sampling operator, kept
-        while that query comes back (fixed points: one mat-vec per fetch). Other queries (points that
-        move) go through the sampler prepared once on the frames' points; a frame's values at the last
-        few queries are kept, so a fetch at the same points and another time only recombines them.
-        Once a field's queries have moved, its later frame sets get no operator: the first query of
-        a frame set is gone a step later, and building the operator costs several evaluations.
+        """The frames' values at the query. A query goes through the sampler prepared once on the frame
+        set's points, and each frame's values at the last few queries are kept, so a fetch at the same
+        points and another time only recombines them (particles that fetch at their own positions).
+        A query that comes back for other values on the same points (fixed query points, frames whose
+        points did not move) gets the sampling operator: one mat-vec per fetch from then on.
         parts: (weight, frames, values) per stamp of the group."""
         frames = parts[0][1]
         cache = self._cache.get(name)
@@ -385,24 +383,27 @@ class Uniface:
             index = None
             if self._periodic is not None:
                 source, index = self._periodic.images(source, spatial.r)
-            fixed = name not in self._moving
             # the entry holds the frames and the sampler, so the ids in its key stay theirs
             entry = cache[ckey] = {"spatial": spatial, "frames": frames, "source": source, "index": index,
-                                   "query": query.copy() if fixed else None, "qid": qid,
-                                   "op": spatial.operator(source, query) if fixed else None,
-                                   "prepared": None, "moving": OrderedDict(), "tables": {}}
+                                   "query": None, "qid": None, "op": None, "prepared": None,
+                                   "moving": OrderedDict(), "tables": {}}
             while len(cache) > 8:
                 cache.popitem(last=False)
         cache.move_to_end(ckey)
         index = entry["index"]
-        if entry["op"] is not None:
-            if entry["qid"] == qid or _same(entry["query"], query):
-                entry["qid"] = qid
-                vals = _blend(parts)
-                return entry["op"] @ (vals if index is None else vals[index])
-            self._moving.add(name)
+        if entry["op"] is not None and (entry["qid"] == qid or _same(entry["query"], query)):
+            entry["qid"] = qid
+            vals = _blend(parts)
+            return entry["op"] @ (vals if index is None else vals[index])
         moving = entry["moving"]      # query id -> {frame values ids: (frames, values at query)}, newest last
         results = moving.get(qid)
+        w, fs, v = parts[0]
+        rkey = tuple(id(f.values) for f in fs)
+        if results is not None and entry["op"] is None and (len(parts) > 1 or rkey not in results):
+            entry["op"] = spatial.operator(entry["source"], query)    # the query came back for other values
+            entry["query"], entry["qid"] = query.copy(), qid
+            vals = _blend(parts)
+            return entry["op"] @ (vals if index is None else vals[index])
         if results is None:
             if entry["prepared"] is None:
                 entry["prepared"] = spatial.prepare(entry["source"])
@@ -414,8 +415,6 @@ class Uniface:
         if len(parts) > 1:          # several stamps on these points: one evaluation of their blend
             vals = _blend(parts)
             return prepared(query, vals if index is None else vals[index])
-        w, fs, v = parts[0]
-        rkey = tuple(id(f.values) for f in fs)
         hit = results.get(rkey)
         if hit is None:
             tables = entry["tables"]            # the frame's values in the evaluator's order, once

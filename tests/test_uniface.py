@@ -266,12 +266,18 @@ def test_forecast_lets_exact_fetches_through_but_linear_waits_for_the_next_frame
 
 
 def test_operator_cache_keeps_one_entry_per_sampler():
+    # a new sampler each fetch searches anew (prepared once); the kept one is prepared at its first
+    # fetch and gets its operator when the query comes back for the next frame: two searches in all
     hub, calls = Hub(), []
 
     class Counting(spatial.NearestNeighbor):
         def operator(self, source, query):
             calls.append(self)
             return super().operator(source, query)
+
+        def prepare(self, source):
+            calls.append(self)
+            return super().prepare(source)
 
     pts = np.random.default_rng(1).random((20, 2))
 
@@ -282,21 +288,22 @@ def test_operator_cache_keeps_one_entry_per_sampler():
             u.commit(float(k))
         u.close()
 
+    kept = Counting(0.5)
+
     def receiver():
         u = Uniface("inproc://b/x", dim=2, hub=hub)
-        kept = Counting(0.5)
         for k in range(4):
             u.fetch("f", pts, float(k), Counting(0.5), temporal.Exact())   # a new sampler: a new search
             assert u.fetch("f", pts, float(k), kept, temporal.Exact())[0] == k
         u.close()
 
     run_domains((sender, ()), (receiver, ()))
-    assert len(calls) == 4 + 1
+    assert calls.count(kept) == 2 and len(calls) == 4 + 2
 
 
 def test_moving_query_points_go_through_the_prepared_sampler():
-    # one frame, fetched at query points that move every call: the operator is built for the first
-    # query only, the sampler prepared once, and every answer equals the operator's on the raw frame
+    # one frame, fetched at query points that move every call: no operator is built, the sampler is
+    # prepared once, and every answer equals the operator's on the raw frame
     hub, ops, preps = Hub(), [], []
 
     class Counting(spatial.SphQuintic):
@@ -324,7 +331,7 @@ def test_moving_query_points_go_through_the_prepared_sampler():
         u.close()
 
     run_domains((send_one_frame, (hub, src, vals)), (receiver, ()))
-    assert ops == [30] and preps == [400]
+    assert ops == [] and preps == [400]
 
 
 def test_hold_and_extrapolate_read_the_frames_up_to_the_own_last_commit():
