@@ -1,13 +1,11 @@
 """2D Navier-Stokes on a staggered grid: lid-driven cavity at Re = 100 against Ghia, Ghia & Shin (1982)."""
-import threading
 
 import numpy as np
 import pytest
 
-from couplet.interface import Hub, create_unifaces
 from couplet.run.case import from_dict
 from couplet.solvers.fdm.ns2d import MACGrid, lid_driven
-from couplet.run.twin import context, run_inprocess
+from couplet.run.twin import run_beside_peer, run_inprocess
 
 # Ghia et al. 1982, Table I, Re = 100: u along the vertical centre line
 GHIA_Y = np.array([0.9766, 0.9688, 0.9609, 0.9531, 0.8516, 0.7344, 0.6172, 0.5, 0.4531, 0.2813, 0.1719,
@@ -64,31 +62,15 @@ def test_walls_from_an_interface_equal_the_built_in_lid(tmp_path):
     npts, tpts = grid.wall_points("top")
     pts = np.r_[npts, tpts]
     vel = np.c_[np.r_[np.zeros(len(npts)), np.ones(len(tpts))], np.zeros(len(pts))]
-    hub = Hub()
-    got = {}
-
-    def peer():
-        uni = create_unifaces("peer", ["lid"], 2, 20.0, hub=hub)["lid"]
-        for k in range(11):
-            uni.push("wall_top", pts, vel)
-            uni.commit(0.05 * k)
-        got["v"] = uni.fetch_values("velocity", 0.5)
-        uni.close()
-
-    th = threading.Thread(target=peer, daemon=True)
-    th.start()
-    unis = create_unifaces("cavity", ["lid"], 2, 20.0, hub=hub)
-    (tmp_path / "c").mkdir()
     from couplet.solvers.fdm.solver import run
 
-    run(context(case, "cavity", tmp_path / "c", unis))
-    unis["lid"].close()
-    th.join(10)
+    _, got = run_beside_peer(case, "cavity", tmp_path / "c", run, "peer", {"wall_top": (pts, vel)},
+                             [0.05 * k for k in range(11)], {"velocity": 0.5})
     ref = lid_driven(16, 0.01, 0.025)
     for _ in range(20):
         ref.step()
     uc, vc = ref.centre_velocity()
-    assert np.allclose(got["v"], np.c_[uc.ravel(), vc.ravel()], atol=1e-12)
+    assert np.allclose(got["velocity"], np.c_[uc.ravel(), vc.ravel()], atol=1e-12)
 
 
 def test_cavity_program_in_process(tmp_path):

@@ -1,12 +1,10 @@
 """Chebyshev channel solver: exponential convergence against the start-up Couette series, and the program."""
-import threading
 
 import numpy as np
 import pytest
 
-from couplet.interface import Hub, create_unifaces
 from couplet.run.case import from_dict
-from couplet.run.twin import context, run_inprocess
+from couplet.run.twin import run_beside_peer, run_inprocess
 from couplet.solvers.common.analytic import startup_channel
 from couplet.solvers.spectral.channel import ChebyshevChannel
 from couplet.solvers.spectral.cheb import cheb, interpolate
@@ -78,27 +76,10 @@ def test_wall_velocity_from_a_peer(tmp_path):
                "u": {"from": "channel", "spatial": {"kind": "exact"}, "temporal": {"kind": "exact"}}}}}}
     (tmp_path / "plate.py").write_text("# stands for the scripted peer of the test\n")
     case = from_dict(raw, "wall", "w.toml", case_dir=tmp_path)
-    hub = Hub()
-    seen = {}
-
-    def plate():
-        uni = create_unifaces("plate", ["wall"], 1, 20.0, hub=hub)["wall"]
-        for k in range(6):
-            uni.push("u_top", [[1.0]], [1.0])
-            uni.commit(0.01 * k)
-        seen["profile"] = uni.fetch_values("u", 0.05)
-        uni.close()
-
-    thread = threading.Thread(target=plate, daemon=True)
-    thread.start()
-    unifaces = create_unifaces("channel", ["wall"], 1, 20.0, hub=hub)
-    (tmp_path / "channel").mkdir()
-    ctx = context(case, "channel", tmp_path / "channel", unifaces)
     from couplet.solvers.spectral.solver import run
 
-    m = run(ctx)
-    unifaces["wall"].close()
-    thread.join(10)
+    m, seen = run_beside_peer(case, "channel", tmp_path / "channel", run, "plate", {"u_top": ([[1.0]], [1.0])},
+                              [0.01 * k for k in range(6)], {"u": 0.05})
     assert "max_error_vs_analytic" not in m           # coupled wall: no analytic check inside
     ch = ChebyshevChannel(24, 1.0, 1.0, 0.01)
-    assert np.allclose(seen["profile"], startup_channel(ch.y, 0.05), atol=1e-10)
+    assert np.allclose(seen["u"], startup_channel(ch.y, 0.05), atol=1e-10)

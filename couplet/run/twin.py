@@ -93,3 +93,34 @@ def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, di
     if alive:
         raise TimeoutError(f"run_inprocess({case.name}): threads {alive} still running")
     return results
+
+
+def run_beside_peer(case: Case, domain: str, out, run, peer: str, sends: dict, times, reads: dict,
+                    timeout: float = 20.0) -> tuple[dict, dict]:
+    """Run one program's `run(ctx)` here while a scripted peer domain plays the other end of its one
+    interface in a thread: the peer pushes sends = {field: (points, values)} and commits at each of
+    `times`, then reads the raw values of reads = {field: t} (tests of a program against known data).
+    Returns (the program's metrics, the peer's reads)."""
+    (name, iface), = case.interfaces_of(domain).items()
+    hub, got = Hub(), {}
+
+    def script():
+        uni = create_unifaces(peer, [name], iface.dim, timeout, hub=hub)[name]
+        for t in times:
+            for field, (points, values) in sends.items():
+                uni.push(field, points, values)
+            uni.commit(t)
+        for field, t in reads.items():
+            got[field] = uni.fetch_values(field, t)
+        uni.close()
+
+    thread = threading.Thread(target=script, daemon=True)
+    thread.start()
+    unifaces = create_unifaces(domain, [name], iface.dim, timeout, hub=hub)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    try:
+        metrics = run(context(case, domain, out, unifaces))
+    finally:
+        unifaces[name].close()
+    thread.join(timeout)
+    return metrics, got
