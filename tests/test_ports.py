@@ -1,4 +1,5 @@
 """Declared ports, the solvers' check hooks and the one Schedule: bad wiring fails at `couplet check`."""
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -125,6 +126,36 @@ def test_the_cavity_takes_no_wall_field_for_a_side_it_does_not_couple(tmp_path):
         load_case(cavity_case(tmp_path, ('coupled = ["top"]', "coupled = []")))
 
 
+def heat_case(tmp_path, old, new):
+    text = (Path(__file__).parent.parent / "cases" / "heat-1d-split" / "case.toml").read_text()
+    assert old in text
+    path = tmp_path / "case.toml"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("fields.u_left]", "fields.u_lefft]", "interfaces.split.fields.u_lefft: unknown field 'u_lefft' (did you mean"
+     " 'u_left'?): this domain sends it, but no send port of solver fdm takes it"),
+    ("fields.u_right]", "fields.u_top]", "interfaces.split.fields.u_top: unknown field 'u_top'"),
+    ('left_bc = "interface"', 'left_bc = "dirichlet"', "domain 'right': interfaces.split.fields.u_right: unknown"
+     " field 'u_right': this domain sends it, but no send port of solver fdm takes it. solver fdm has ports:"
+     " send u: u at the interior nodes"),     # a domain with no interface side sends only plain u
+])
+def test_heat_fields_name_the_side_they_feed(tmp_path, capsys, old, new, message):
+    """The heat ports were the pattern u*, which took a misspelled u_lefft (or any u... name)."""
+    out = couplet_check(heat_case(tmp_path, old, new), capsys)
+    assert out.returncode == 2 and message in out.stderr, out.stderr
+
+
+def test_a_heat_interface_side_nothing_feeds_fails_at_load(tmp_path):
+    path = heat_case(tmp_path, "[interfaces.split.fields.u_right]\nfrom = \"right\"",
+                     "[interfaces.split.fields.u]\nfrom = \"left\"")
+    with pytest.raises(ConfigError, match=r"domains.left.params: the interface sides \['right'\] take their"
+                                          r" values from a peer, but 0 interface field\(s\) feed this domain"):
+        load_case(path)
+
+
 def test_wire_refuses_a_field_no_port_takes_even_past_the_loader():
     uni = SimpleNamespace(name="wall")
     cfg = SimpleNamespace(source="plate")
@@ -158,6 +189,26 @@ def test_wire_refuses_a_field_no_port_takes_even_past_the_loader():
 def test_what_a_solver_would_refuse_after_launch_fails_at_load(case, overrides, match):
     with pytest.raises(ConfigError, match=match):
         load_case(case, overrides)
+
+
+@pytest.mark.parametrize("case, overrides, message", [
+    # SPH: the constrained layer fetches between exchanges (was LayerConstraint's, after launch)
+    ("sph-couette-transient", ['interfaces.hybrid.fields.state_coarse.temporal={kind="exact"}'],
+     "interfaces.hybrid.fields.state_coarse.temporal: an SPH sub-domain fetches the other's data between"
+     " exchanges, so the temporal sampler must be one of explicit coupling"),
+    # FEM: the split of the mesh (was Split.make's, after launch)
+    ("robin-robin-poisson", ["domains.left.params.coupling.split=0.33", "domains.right.params.coupling.split=0.33"],
+     "domains.left.params.coupling: the right end of the left sub-domain, x = 0.33, is not on a mesh line"),
+    ("robin-robin-poisson", ["domains.left.params.coupling.split=2.5", "domains.right.params.coupling.split=2.5"],
+     "domains.left.params.coupling: the sub-domains [0, 2.5] and [2.5, 2] must lie inside [0, 2]"),
+])
+def test_couplet_check_refuses_what_the_programs_refused_after_launch(case, overrides, message, capsys):
+    from couplet.cli import main
+
+    argv = ["check", case] + [a for o in overrides for a in ("--set", o)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and f"cases/{case}/case.toml" in err, err
 
 
 def test_channel_checks_at_load():
