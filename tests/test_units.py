@@ -116,9 +116,9 @@ def test_only_programs_that_support_units_may_have_them(tmp_path):
     heat = {**base, "domains": {"a": {"solver": "fdm", "units": {"length": 2.0}, "params": {"right_bc": "interface"}},
                                 "b": {"solver": "fdm", "params": {"left_bc": "interface"}}},
             "interfaces": {"i": {"domains": ["a", "b"], "dim": 1, "fields": {
-                "u_a": {"from": "a", "spatial": {"kind": "nearest", "r": 0.1}, "temporal": {"kind": "exact"}},
-                "u_b": {"from": "b", "spatial": {"kind": "nearest", "r": 0.1}, "temporal": {"kind": "exact"}}}}}}
-    with pytest.raises(ConfigError, match=r"domains.a.units: port 'u\*' of solver 'fdm' declares no quantity"):
+                "u_left": {"from": "a", "spatial": {"kind": "nearest", "r": 0.1}, "temporal": {"kind": "exact"}},
+                "u_right": {"from": "b", "spatial": {"kind": "nearest", "r": 0.1}, "temporal": {"kind": "exact"}}}}}}
+    with pytest.raises(ConfigError, match=r"domains.a.units: port 'u' of solver 'fdm' declares no quantity"):
         from_dict(heat, "x", "x.toml")
     # a viscosity the solver already has must not be contradicted
     nu = {**base, "domains": {"c": {"solver": "spectral", "params": {"nu": 1.0}, "units": {"nu": 2.0}}}}
