@@ -389,11 +389,13 @@ def _build(registry: dict, spec: dict, where: str):
                           f" expected one of {sorted(registry)}")
     cls = registry[kind]
     params = {k: v for k, v in spec.items() if k != "kind"}
-    allowed = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    allowed = [n for n, p in inspect.signature(cls.__init__).parameters.items() if n != "self" and p.kind in named]
     for key in params:
         if key not in allowed:
+            expected = f"expected {allowed}" if allowed else f"{kind!r} takes no parameters"
             raise ConfigError(f"{where}.{key}: unknown parameter of {cls.__name__}{did_you_mean(key, allowed)};"
-                              f" expected {allowed}")
+                              f" {expected}")
     try:
         return cls(**params)
     except (TypeError, ValueError) as exc:

@@ -108,6 +108,8 @@ def test_from_config_and_bad_parameters():
     assert set(temporal.TEMPORAL) == {"exact", "mean", "linear", "gauss", "sum", "hold", "extrapolate"}
     with pytest.raises(ConfigError, match="did you mean 'lower'"):
         temporal.from_config({"kind": "mean", "lowr": 0.5})
+    with pytest.raises(ConfigError, match=r"u.temporal.tol: unknown parameter of Linear; 'linear' takes no parameters"):
+        temporal.from_config({"kind": "linear", "tol": 1e-3}, "u.temporal")      # not object's *args, **kwargs
     with pytest.raises(ValueError, match="sigma must be > 0"):
         temporal.Gauss(0.0)
     with pytest.raises(ValueError, match=">= 0"):
