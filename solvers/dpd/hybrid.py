@@ -14,12 +14,9 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from pathlib import Path
 
 import numpy as np
 
-from couplet.solvers.common.output import write_fields
-from couplet.solvers.common.reference import profile_metrics
 from couplet.solvers.particles.analysis import RDF
 from couplet.solvers.particles.boundaries import TruncationLine, dpd_conservative
 from couplet.solvers.particles.hybrid import ParticleCoupling, check_schedule
@@ -64,7 +61,6 @@ def run_hybrid(ctx) -> dict:
     P, run = ctx.params, ctx.run
     c = P.coupling
     log = ctx.log
-    out = Path(ctx.out)
     t0 = time.perf_counter()
     n_t = check_schedule(c, P.dt, run.dt_comm, run.t_end, ctx.case.file, ctx.domain)
     windows = round(run.t_end / run.dt_comm)
@@ -87,48 +83,18 @@ def run_hybrid(ctx) -> dict:
     n_before = int(sim.dec.allreduce(np.array([float(sim.system.p.n_local)]))[0])
     setup_s = time.perf_counter() - t0
     ctx.started()
-    ex.constraint_s[0] = 0.0
-    ex.sample()
-    ex.push(0.0)
-    ex.coupling_s, t_loop = 0.0, time.perf_counter()
-    for k in range(windows):
-        ex.fetch(k * run.dt_comm)
-        for j in range(n_t):
-            ex.set_targets(j)
-            sim.step()
-            sim.walls.sample(sim.system.p, sim.n_fluid)
-            ex.sample()
-            if sim.step_count % P.sample_every == 0:
-                health.check(sim.step_count)
-        ex.push((k + 1) * run.dt_comm)
-        ctx.progress((k + 1) * run.dt_comm, (k + 1) * n_t)
-    loop_s = time.perf_counter() - t_loop
+
+    def step():
+        sim.step()
+        sim.walls.sample(sim.system.p, sim.n_fluid)
+        if sim.step_count % P.sample_every == 0:
+            health.check(sim.step_count)
+
+    loop_s = ex.run_intervals(windows, n_t, run.dt_comm, step)
     n_after = int(sim.dec.allreduce(np.array([float(sim.system.p.n_local)]))[0])
-    counts = sim.dec.allreduce(sim.walls.counts)
-    crossed = float(sim.dec.allreduce(np.array([float(sum(ln.crossed for ln in lines if ln is not None))]))[0])
-    if sim.dec.rank != 0:
+    metrics = ex.finish(lines, P.rc, n_before, n_after, setup_s, loop_s, windows * n_t)
+    if not metrics:
         return {}
-    nb = counts.shape[1] - 1
-    slab = area * P.rc / nb
-    rho_bulk = counts[0, nb] / (area * (sim.walls.channel - 2.0 * P.rc))
-    near = [counts[i, :nb] / slab / rho_bulk - 1.0 for i, ln in enumerate(lines) if ln is not None]
-    times = np.array([h[0] for h in ex.history])
-    means = np.array([h[1] for h in ex.history])
-    sems = np.array([h[2] for h in ex.history])
-    write_fields(out, {"cells": ("y", ex.centres, {"u_mean_final": means[-1]})},
-                 {"time": float(times[-1])})
-    np.savez(out / "history.npz", t=times, y=ex.centres, u=means, sem=sems)
-    steps = windows * n_t
-    coupling_s = ex.coupling_s
-    metrics = {"density_flatness": float(np.max(np.abs(near))), "truncation_crossings": crossed,
-               # the truncation reflects: nothing is inserted or deleted, so the count itself must not change
-               "mass_mismatch": float(0 - (n_after - n_before)), "inserted": 0.0, "deleted": 0.0,
-               "n_particles": float(n_after), "setup_s": setup_s, "loop_s": loop_s,
-               "coupling_s": coupling_s, "coupling_share": coupling_s / loop_s if loop_s > 0 else float("nan"),
-               "constraint_s": ex.constraint_s[0],
-               "particle_steps_per_s": steps * n_after / loop_s if loop_s > 0 else float("nan"),
-               "wall_force_iterations": float(sim.walls.iterations), **extra}
-    metrics.update(profile_metrics(ctx, ex.centres, times, means))     # against the case's [reference.profile]
-    metrics["density_deviation"] = metrics["density_flatness"]         # the Triple-Decker cases' name for it
+    metrics.update(extra)
     log.info("dpd hybrid metrics: %s", metrics)
     return metrics

@@ -21,12 +21,15 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from couplet.interface.errors import ConfigError
+from couplet.solvers.common.output import write_fields
 from couplet.solvers.common.ports import wire
+from couplet.solvers.common.reference import profile_metrics
 
 from .analysis import block_average
 from .constraints import Layers, make_constraint
@@ -80,7 +83,7 @@ class ParticleCoupling:
 
     def __init__(self, ctx, sim, c, y_lo: float, y_hi: float, area: float, mass: float, kT: float, dt: float,
                  seed: int, solver: str = "DPD"):
-        self.ctx, self.sim, self.c, self.dt = ctx, sim, c, float(dt)
+        self.ctx, self.sim, self.c, self.dt, self.area = ctx, sim, c, float(dt), float(area)
         self.y0 = float(y_lo)
         self.L = float(y_hi) - self.y0
         self.nb = max(1, int(round(self.L / c.bin)))
@@ -154,6 +157,58 @@ class ParticleCoupling:
         """The targets of step j of the interval (its forces are at t_k + (j + 1) dt)."""
         for side, (now, rate) in zip(self.sides, self._targets):
             side.constraint.set_target(*(now + rate * (j + 1) * self.dt))
+
+    def run_intervals(self, windows: int, n_t: int, dt_comm: float, step, after_interval=None) -> float:
+        """The coupled time: the snapshot pushed at t = 0, then per interval the fetch, n_t steps
+        (`step()` advances the solver one step with its own per-step work) each sampled, the push.
+        Returns the loop's wall time."""
+        self.constraint_s[0] = 0.0
+        self.sample()
+        self.push(0.0)
+        self.coupling_s, t_loop = 0.0, time.perf_counter()
+        for k in range(windows):
+            self.fetch(k * dt_comm)
+            for j in range(n_t):
+                self.set_targets(j)
+                step()
+                self.sample()
+            if after_interval is not None:
+                after_interval()
+            self.push((k + 1) * dt_comm)
+            self.ctx.progress((k + 1) * dt_comm, (k + 1) * n_t)
+        return time.perf_counter() - t_loop
+
+    def finish(self, lines, width: float, n_before: int, n_after: int, setup_s: float, loop_s: float,
+               steps: int) -> dict:
+        """After the loop (collective): the near-line density against the bulk from the walls' slab
+        counts (slabs of `width` / bins next to each line), the interval history written
+        (fields.h5 cells, history.npz) and the metrics every particle hybrid reports; {} off rank 0."""
+        sim = self.sim
+        counts = sim.dec.allreduce(sim.walls.counts)
+        crossed = float(sim.dec.allreduce(np.array([float(sum(ln.crossed for ln in lines if ln is not None))]))[0])
+        if sim.dec.rank != 0:
+            return {}
+        nb = counts.shape[1] - 1
+        slab = self.area * width / nb
+        rho_bulk = counts[0, nb] / (self.area * (sim.walls.channel - 2.0 * width))
+        near = [counts[i, :nb] / slab / rho_bulk - 1.0 for i, ln in enumerate(lines) if ln is not None]
+        times = np.array([h[0] for h in self.history])
+        means = np.array([h[1] for h in self.history])
+        sems = np.array([h[2] for h in self.history])
+        out = Path(self.ctx.out)
+        write_fields(out, {"cells": ("y", self.centres, {"u_mean_final": means[-1]})}, {"time": float(times[-1])})
+        np.savez(out / "history.npz", t=times, y=self.centres, u=means, sem=sems)
+        rate = (lambda x: x / loop_s) if loop_s > 0 else (lambda x: float("nan"))
+        metrics = {"density_flatness": float(np.max(np.abs(near))), "truncation_crossings": crossed,
+                   # the truncation reflects: nothing is inserted or deleted, so the count itself must not change
+                   "mass_mismatch": float(0 - (n_after - n_before)), "inserted": 0.0, "deleted": 0.0,
+                   "n_particles": float(n_after), "setup_s": setup_s, "loop_s": loop_s,
+                   "coupling_s": self.coupling_s, "coupling_share": rate(self.coupling_s),
+                   "constraint_s": self.constraint_s[0], "particle_steps_per_s": rate(steps * n_after),
+                   "wall_force_iterations": float(sim.walls.iterations)}
+        metrics.update(profile_metrics(self.ctx, self.centres, times, means))   # against the case's [reference.profile]
+        metrics["density_deviation"] = metrics["density_flatness"]             # the Triple-Decker cases' name for it
+        return metrics
 
 
 def _time_constraint(constraint) -> list:
