@@ -127,11 +127,7 @@ class Params:
             c = self.coupling
             require(self.walls, "walls", "the hybrid mode (coupling.constraint) needs walls = true (y bounded by"
                     " walls or truncation lines)")
-            y_lo, y_hi = self.region
-            require(y_hi - y_lo >= c.min_region(self.rc), "box",
-                    f"the particle region ({y_hi - y_lo:g} thick: box[1] less a wall_thickness per wall side) must be"
-                    f" at least rc + coupling.layer = {self.rc + c.layer:g} per truncated side {c.truncated}"
-                    f" (the boundary force and the constraint layer)")
+            c.require_region(self.region, self.rc)
 
     @property
     def hybrid(self) -> bool:

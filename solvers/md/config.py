@@ -99,11 +99,7 @@ class Params:
                     f"must be >= the pair reach {self.reach:g} (a fluid particle must see a full wall), got"
                     f" {self.wall_thickness}")
             require(self.wall_force_bins >= 1, "wall_force_bins", f"must be >= 1, got {self.wall_force_bins}")
-            y_lo, y_hi = self.region
-            require(y_hi - y_lo >= c.min_region(self.cutoff), "box",
-                    f"the particle region ({y_hi - y_lo:g} thick: box[1] less a wall_thickness per wall side) must be"
-                    f" at least rc + coupling.layer = {self.cutoff + c.layer:g} per truncated side {c.truncated}"
-                    f" (the boundary force and the constraint layer)")
+            c.require_region(self.region, self.cutoff)
 
     @property
     def cutoff(self) -> float:

@@ -84,6 +84,14 @@ class CouplingParams:
         the constraint layer, per truncated side."""
         return len(self.truncated) * (rc + self.layer)
 
+    def require_region(self, region, rc: float) -> None:
+        """The particle region (y_lo, y_hi) at least min_region(rc) thick, else a ValueError on `box`."""
+        thick = region[1] - region[0]
+        require(thick >= self.min_region(rc), "box",
+                f"the particle region ({thick:g} thick: box[1] less a wall_thickness per wall side) must be"
+                f" at least rc + coupling.layer = {rc + self.layer:g} per truncated side {self.truncated}"
+                f" (the boundary force and the constraint layer)")
+
 
 def coupling_ports(c: CouplingParams) -> list:
     """The hybrid mode's ports: cell means sent to every `u_particle*` field; per truncated side its
