@@ -73,3 +73,20 @@ def test_the_third_party_test_program_uses_the_library_alone():
     names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     couplet = {n for n in names if n.split(".")[0] == "couplet"}
     assert couplet and all(n.startswith("couplet.interface") for n in couplet), couplet
+
+
+MPI_MODULES = {"interface/transport/__init__.py", "interface/transport/mpi.py",      # the library's transport
+               "solvers/particles/decomposition.py", "solvers/particles/ghosts.py",  # the particle engine's
+               "solvers/particles/messages.py"}                                       # decomposition layer
+
+
+def test_mpi4py_is_imported_only_by_the_transport_and_the_decomposition_layer():
+    """MPI stays in the transport and the particle decomposition (ARCHITECTURE.md); the solver entry
+    points reach it through the driver and the engine, never by importing mpi4py themselves."""
+    bad = []
+    for package in PACKAGES:
+        for path in sorted(PACKAGES[package].rglob("*.py")):
+            where = str(path.relative_to(ROOT))
+            bad += [f"{where}:{line}" for line, name in imports(path, package)
+                    if name and name.split(".")[0] == "mpi4py" and where not in MPI_MODULES]
+    assert not bad, f"mpi4py imported outside the transport / decomposition layer: {bad}"
