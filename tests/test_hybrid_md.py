@@ -83,11 +83,12 @@ def test_hybrid_couette_md_full(tmp_path, method):
 
 def test_md_hybrid_refusals_at_check():
     """At load (`couplet check`): a region thinner than rc + layer, a wall thinner than the reach, a
-    thermostat other than DPD, a relaxation time longer than dt_comm; the case itself loads."""
+    thermostat other than DPD, a relaxation time longer than dt_comm, a step beyond the stable one; the case itself loads."""
     load_case("hybrid-couette-md-fdm")
     for override, message in (("domains.md.params.box=[10.0, 6.0, 10.0]", "rc \\+ coupling.layer"),
                               ("domains.md.params.wall_thickness=2.0", "pair reach"),
                               ("domains.md.params.thermostat=langevin", "DPD thermostat"),
-                              ("coupling.eps=0.002", "relaxation time")):
+                              ("coupling.eps=0.002", "relaxation time"),
+                              ("domains.md.params.dt=0.03", "stable to dt = 0.015")):
         with pytest.raises(ConfigError, match=message):
             load_case("hybrid-couette-md-fdm", [override])

@@ -4,11 +4,15 @@ LJ units: sigma = epsilon = m = k_B = 1 (time in sqrt(m sigma^2 / epsilon)).
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from typing import Literal
 
 from couplet.solvers.common.params import require
 from couplet.solvers.particles.coupling_params import CouplingParams, check_schedule, coupling_ports
+
+HYBRID_DT_MAX = 0.015      # largest stable hybrid step measured, in sigma sqrt(m / epsilon) (unit mass)
 
 WCA_RC = 2.0 ** (1.0 / 6.0)
 
@@ -95,6 +99,10 @@ class Params:
             require(self.thermostat == "dpd", "thermostat", "the hybrid mode runs with the DPD thermostat (as the"
                     f" Triple-Decker's MD): set thermostat = 'dpd', got {self.thermostat!r}")
             require(self.chain_length == 0, "chain_length", "the hybrid mode couples a simple LJ fluid")
+            dt_max = HYBRID_DT_MAX * self.sigma * math.sqrt(1.0 / self.epsilon)
+            require(self.dt <= dt_max, "dt", f"the hybrid LJ fluid (walls, lines, DPD thermostat) is stable to dt ="
+                    f" {dt_max:.3g} (measured: 0.015 runs, 0.03 blows up; standard 0.005 sigma sqrt(m / epsilon)),"
+                    f" got {self.dt}")
             require(self.wall_thickness >= self.reach, "wall_thickness",
                     f"must be >= the pair reach {self.reach:g} (a fluid particle must see a full wall), got"
                     f" {self.wall_thickness}")
