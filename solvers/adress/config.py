@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from couplet.interface.errors import ConfigError
-from couplet.solvers.common.params import require
+from couplet.solvers.common.params import require, require_above, require_at_least, require_box
 
 WCA_RC = 2.0 ** (1.0 / 6.0)
 
@@ -52,13 +52,11 @@ class Params:
     plots: bool = True
 
     def __post_init__(self):
-        require(len(self.box) == 3 and all(b > 0 for b in self.box), "box",
-                f"must be three positive lengths, got {list(self.box)}")
-        require(self.rho > 0, "rho", f"must be > 0, got {self.rho}")
-        require(self.T > 0, "T", f"must be > 0, got {self.T}")
+        require_box(self.box)
+        require_above(self, 0, "rho", "T")
         require(self.gamma > 0, "gamma", f"must be > 0 (equilibration is Langevin), got {self.gamma}")
-        require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
-        require(self.d_at >= 0, "d_at", f"must be >= 0, got {self.d_at}")
+        require_above(self, 0, "dt")
+        require_at_least(self, 0, "d_at")
         require(self.d_hy > 0, "d_hy", f"must be > 0 (w' is continuous only with a ramp), got {self.d_hy}")
         require(2 * (self.d_at + self.d_hy) < self.box[0] or self.all_atomistic, "d_hy",
                 f"the atomistic slab and its ramps (2 (d_at + d_hy) = {2 * (self.d_at + self.d_hy):g}) must leave"
@@ -73,16 +71,15 @@ class Params:
                 f"every side must be at least 3 cg_rmin = {3 * self.cg_rmin:g}, got {list(self.box)}")
         require(self.n_molecules >= 2, "rho", f"rho x volume gives {self.n_molecules} molecules; need at least 2")
         require(0 < self.bin_width <= self.box[0] / 2, "bin_width", f"must be in (0, box[0]/2], got {self.bin_width}")
-        require(self.sample_every >= 1, "sample_every", f"must be >= 1, got {self.sample_every}")
+        require_at_least(self, 1, "sample_every")
         require(self.kT_limit > 0, "kT_limit", f"must be > 0 (relative), got {self.kT_limit}")
         require(not (self.form == "product" and self.thermostat == "none"), "thermostat",
                 "force AdResS (form = 'product') has no Hamiltonian: it heats without a thermostat; set"
                 " thermostat = 'langevin'")
         require(not (self.fec and self.form != "symmetric"), "fec",
                 "the free-energy compensation is for H-AdResS (form = 'symmetric'), got form = 'product'")
-        require(self.tf_iterations >= 0, "tf_iterations", f"must be >= 0, got {self.tf_iterations}")
-        require(self.tf_time > 0, "tf_time", f"must be > 0, got {self.tf_time}")
-        require(self.tf_prefactor > 0, "tf_prefactor", f"must be > 0, got {self.tf_prefactor}")
+        require_at_least(self, 0, "tf_iterations")
+        require_above(self, 0, "tf_time", "tf_prefactor")
         require(self.tf_smooth >= 0 and self.tf_pad >= 0, "tf_smooth", "tf_smooth and tf_pad must be >= 0")
 
     @property

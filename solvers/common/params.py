@@ -141,6 +141,31 @@ def require(cond: bool, key: str, msg: str) -> None:
         raise ValueError(f"{key}: {msg}")
 
 
+def require_box(box) -> None:
+    """The periodic box of a particle solver: three positive side lengths."""
+    require(len(box) == 3 and all(b > 0 for b in box), "box", f"must be three positive lengths, got {list(box)}")
+
+
+def require_grid(grid) -> None:
+    """An optional rank grid of the particle decomposition: three counts >= 1."""
+    require(grid is None or (len(grid) == 3 and all(g >= 1 for g in grid)), "grid",
+            f"must be three positive rank counts, got {grid}")
+
+
+def require_above(obj, bound, *keys: str) -> None:
+    """Range check: each named field of `obj` is > bound (keys are field names and config keys)."""
+    for key in keys:
+        value = getattr(obj, key)
+        require(value > bound, key, f"must be > {bound}, got {value}")
+
+
+def require_at_least(obj, bound, *keys: str) -> None:
+    """Range check: each named field of `obj` is >= bound."""
+    for key in keys:
+        value = getattr(obj, key)
+        require(value >= bound, key, f"must be >= {bound}, got {value}")
+
+
 def as_dict(obj) -> Any:
     """Plain-data (JSON/TOML-able) form of a parsed config."""
     if dataclasses.is_dataclass(obj):

@@ -10,7 +10,7 @@ from typing import Literal
 
 import numpy as np
 
-from couplet.solvers.common.params import require
+from couplet.solvers.common.params import require, require_above, require_at_least, require_box, require_grid
 from couplet.solvers.particles.coupling_params import CouplingParams, check_schedule, coupling_ports
 
 
@@ -64,18 +64,14 @@ class Params:
     coupling: CouplingParams = field(default_factory=CouplingParams)   # hybrid particle-continuum mode
 
     def __post_init__(self):
-        require(len(self.box) == 3 and all(b > 0 for b in self.box), "box",
-                f"must be three positive lengths, got {list(self.box)}")
-        require(self.rc > 0, "rc", f"must be > 0, got {self.rc}")
+        require_box(self.box)
+        require_above(self, 0, "rc", "rho", "kT", "mass", "dt", "exponent", "wall_tolerance", "modes_max_lag")
+        require_at_least(self, 0, "gamma", "rdf_samples")
+        require_at_least(self, 1, "wall_force_bins", "sample_every", "profile_bins")
+        require_at_least(self, 2, "blocks")
         require(all(b >= 2 * self.rc for b in self.box), "box",
                 f"every side must be at least 2 rc = {2 * self.rc:g}, got {list(self.box)}")
-        require(self.rho > 0, "rho", f"must be > 0, got {self.rho}")
-        require(self.gamma >= 0, "gamma", f"must be >= 0, got {self.gamma}")
-        require(self.kT > 0, "kT", f"must be > 0, got {self.kT}")
-        require(self.mass > 0, "mass", f"must be > 0, got {self.mass}")
-        require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
         require(0.0 <= self.lambda_ <= 1.0, "lambda", f"must be in [0, 1], got {self.lambda_}")
-        require(self.exponent > 0, "exponent", f"must be > 0, got {self.exponent}")
         require(len(self.species) >= 1 and all(s >= 0 for s in self.species) and sum(self.species) > 0,
                 "species", f"must be non-negative fractions, got {list(self.species)}")
         ns = len(self.species)
@@ -87,8 +83,7 @@ class Params:
             require(ok, key, f"must be {ns} x {ns} (one row per species), got {m}")
             require(all(m[i][j] == m[j][i] for i in range(ns) for j in range(ns)), key, "must be symmetric")
             require(key != "gamma_matrix" or all(v >= 0 for r in m for v in r), key, "must be >= 0")
-        require(self.grid is None or (len(self.grid) == 3 and all(g >= 1 for g in self.grid)), "grid",
-                f"must be three positive rank counts, got {self.grid}")
+        require_grid(self.grid)
         require(not (self.walls and self.shear_rate is not None), "shear_rate",
                 "Lees-Edwards shear and walls exclude each other (walls shear by wall_velocity)")
         require(not self.walls or self.wall_thickness >= self.rc, "wall_thickness",
@@ -96,17 +91,10 @@ class Params:
         require(not self.walls or self.hybrid or self.box[1] - 2 * self.wall_thickness >= 2 * self.rc, "box",
                 f"the channel between the walls (box[1] - 2 wall_thickness) must be at least 2 rc, got {self.box}")
         require(self.gamma_wall is None or self.gamma_wall >= 0, "gamma_wall", f"must be >= 0, got {self.gamma_wall}")
-        require(self.wall_force_bins >= 1, "wall_force_bins", f"must be >= 1, got {self.wall_force_bins}")
-        require(self.wall_tolerance > 0, "wall_tolerance", f"must be > 0, got {self.wall_tolerance}")
-        require(self.sample_every >= 1, "sample_every", f"must be >= 1, got {self.sample_every}")
-        require(self.blocks >= 2, "blocks", f"must be >= 2, got {self.blocks}")
-        require(self.profile_bins >= 1, "profile_bins", f"must be >= 1, got {self.profile_bins}")
-        require(self.rdf_samples >= 0, "rdf_samples", f"must be >= 0, got {self.rdf_samples}")
         require(self.rdf_rmax > 0 and self.rdf_bins >= 1, "rdf_rmax", "rdf_rmax > 0 and rdf_bins >= 1 required")
         require(self.modes_every >= 0, "modes_every", f"must be >= 0 (0: off), got {self.modes_every}")
         require(all(len(n) == 3 and any(n) and all(float(c).is_integer() for c in n) for n in self.modes_k),
                 "modes_k", f"must be non-zero integer triples (n_x, n_y, n_z), got {list(self.modes_k)}")
-        require(self.modes_max_lag > 0, "modes_max_lag", f"must be > 0, got {self.modes_max_lag}")
         require(not self.modes_every or not self.walls, "modes_every",
                 "Fourier modes need a periodic box (walls are on); set modes_every = 0")
         if self.modes_every and self.shear_rate:

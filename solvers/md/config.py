@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from couplet.solvers.common.params import require
+from couplet.solvers.common.params import require, require_above, require_at_least, require_box, require_grid
 from couplet.solvers.particles.coupling_params import CouplingParams, check_schedule, coupling_ports
 
 HYBRID_DT_MAX = 0.015      # largest stable hybrid step measured, in sigma sqrt(m / epsilon) (unit mass)
@@ -56,42 +56,29 @@ class Params:
     wall_force_bins: int = 5            # slabs of the adaptive correction within rc of each truncation line
 
     def __post_init__(self):
-        require(len(self.box) == 3 and all(b > 0 for b in self.box), "box",
-                f"must be three positive lengths, got {list(self.box)}")
-        require(self.rho > 0, "rho", f"must be > 0, got {self.rho}")
-        require(self.T > 0, "T", f"must be > 0, got {self.T}")
-        require(self.epsilon > 0, "epsilon", f"must be > 0, got {self.epsilon}")
-        require(self.sigma > 0, "sigma", f"must be > 0, got {self.sigma}")
+        require_box(self.box)
+        require_above(self, 0, "rho", "T", "epsilon", "sigma", "dt", "fene_k", "fene_r0")
+        require_at_least(self, 0, "gamma", "skin", "pushoff_steps", "drift_steps")
+        require_at_least(self, 1, "sample_every", "structure_every", "profile_bins")
+        require_at_least(self, 2, "blocks")
         if self.potential == "wca":
             require(self.rc is None or abs(self.rc - WCA_RC * self.sigma) < 1e-9, "rc",
                     f"wca is cut at 2^(1/6) sigma = {WCA_RC * self.sigma:.6g}; leave rc unset, got {self.rc}")
             require(self.shift, "shift", "wca is always shifted (U(rc) = 0); leave shift = true")
         require(self.rc is None or self.rc > 0, "rc", f"must be > 0, got {self.rc}")
-        require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
-        require(self.gamma >= 0, "gamma", f"must be >= 0, got {self.gamma}")
         require(self.rc_thermostat is None or self.rc_thermostat > 0, "rc_thermostat",
                 f"must be > 0, got {self.rc_thermostat}")
-        require(self.skin >= 0, "skin", f"must be >= 0, got {self.skin}")
         require(self.chain_length == 0 or self.chain_length >= 2, "chain_length",
                 f"must be 0 (simple fluid) or >= 2, got {self.chain_length}")
-        require(self.fene_k > 0, "fene_k", f"must be > 0, got {self.fene_k}")
-        require(self.fene_r0 > 0, "fene_r0", f"must be > 0, got {self.fene_r0}")
-        require(self.pushoff_steps >= 0, "pushoff_steps", f"must be >= 0, got {self.pushoff_steps}")
         reach = max(self.reach, self.fene_r0 if self.chain_length else 0.0)
         require(all(b >= 2 * reach for b in self.box), "box",
                 f"every side must be at least {2 * reach:g} (2 x the largest of rc, the thermostat cut-off and"
                 f" the bond reach), got {list(self.box)}")
         require(self.n_particles >= 2, "rho", f"rho x volume gives {self.n_particles} particles; need at least 2")
-        require(self.sample_every >= 1, "sample_every", f"must be >= 1, got {self.sample_every}")
-        require(self.blocks >= 2, "blocks", f"must be >= 2, got {self.blocks}")
-        require(self.structure_every >= 1, "structure_every", f"must be >= 1, got {self.structure_every}")
         require(self.rdf_rmax > 0 and self.rdf_bins >= 1, "rdf_rmax", "rdf_rmax > 0 and rdf_bins >= 1 required")
-        require(self.profile_bins >= 1, "profile_bins", f"must be >= 1, got {self.profile_bins}")
-        require(self.drift_steps >= 0, "drift_steps", f"must be >= 0, got {self.drift_steps}")
         require(self.snapshot_every is None or self.snapshot_every > 0, "snapshot_every",
                 f"must be > 0, got {self.snapshot_every}")
-        require(self.grid is None or (len(self.grid) == 3 and all(g >= 1 for g in self.grid)), "grid",
-                f"must be three positive rank counts, got {self.grid}")
+        require_grid(self.grid)
         require(self.body_force == 0.0 or self.coupling.hybrid, "body_force",
                 "drives the hybrid mode's channel only (coupling.constraint); the periodic run has none")
         if self.coupling.hybrid:
@@ -106,7 +93,7 @@ class Params:
             require(self.wall_thickness >= self.reach, "wall_thickness",
                     f"must be >= the pair reach {self.reach:g} (a fluid particle must see a full wall), got"
                     f" {self.wall_thickness}")
-            require(self.wall_force_bins >= 1, "wall_force_bins", f"must be >= 1, got {self.wall_force_bins}")
+            require_at_least(self, 1, "wall_force_bins")
             c.require_region(self.region, self.cutoff)
 
     @property
