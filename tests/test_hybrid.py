@@ -1,11 +1,9 @@
 """Hybrid particle-continuum coupling: particle boundaries, constraint dynamics, the DPD+FDM case."""
-import json
-import subprocess
-import sys
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from cli_run import couplet_run
 
 from couplet.run.case import load_case
 from couplet.interface.errors import ConfigError
@@ -189,11 +187,7 @@ REDUCED = ["domains.dpd.params.box=[6.0, 6.0, 6.0]", "domains.fdm.params.channel
 
 
 def _run_case(tmp_path, *overrides):
-    args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-dpd-fdm", "--out", str(tmp_path)]
-    for o in (*REDUCED, *overrides):
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=900)
-    return json.loads((tmp_path / "summary.json").read_text())
+    return couplet_run("hybrid-couette-dpd-fdm", tmp_path, *REDUCED, *overrides)
 
 
 def test_hybrid_couette_reduced(tmp_path):
@@ -213,10 +207,7 @@ def test_hybrid_couette_reduced(tmp_path):
 @pytest.mark.parametrize("method", sorted(CONSTRAINTS))
 def test_hybrid_couette_full(tmp_path, method):
     """Full size (H = 28, 3300 particles, t nu/H^2 = 1, 4-5 min on one busy core): the case's own checks."""
-    args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-dpd-fdm", "--out", str(tmp_path),
-            "--set", f"coupling.constraint={method}"]
-    subprocess.run(args, check=True, capture_output=True, timeout=1800)
-    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    m = couplet_run("hybrid-couette-dpd-fdm", tmp_path, f"coupling.constraint={method}", timeout=1800)["metrics"]
     assert m["max_mean_error"] < 0.05 and m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
 
 
@@ -225,12 +216,8 @@ def test_hybrid_couette_full(tmp_path, method):
 def test_hybrid_poiseuille_reduced_flux(tmp_path):
     """Reduced Poiseuille (H = 13, g = 0.0138: peak 1.0): the steady flux within 2 % and the steady
     profile within 5 % of the peak (the transient is lag-limited at this size: g dt_comm = 0.1)."""
-    args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-poiseuille-dpd-fdm", "--out", str(tmp_path)]
-    for o in (*REDUCED, "domains.dpd.params.body_force=0.0138", "domains.fdm.params.channel.forcing=0.0138",
-              "coupling.constraint=least_constraint"):
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=600)
-    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    m = couplet_run("hybrid-poiseuille-dpd-fdm", tmp_path, *REDUCED, "domains.dpd.params.body_force=0.0138",
+                    "domains.fdm.params.channel.forcing=0.0138", "coupling.constraint=least_constraint")["metrics"]
     assert m["flux_error"] < 0.02 and m["mean_error_steady"] < 0.05 and m["mass_mismatch"] == 0
 
 

@@ -1,10 +1,8 @@
 """The hybrid MD + FDM coupling: the LJ boundary pressure force, the measured viscosity, the Couette case."""
-import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from cli_run import couplet_run
 
 from couplet.interface.errors import ConfigError
 from couplet.run.case import load_case
@@ -50,11 +48,7 @@ REDUCED = ["domains.md.params.box=[8.0, 9.0, 8.0]", "domains.fdm.params.channel.
 
 
 def _run(tmp_path, *overrides):
-    args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-md-fdm", "--out", str(tmp_path)]
-    for o in (*REDUCED, *overrides):
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=900)
-    return json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    return couplet_run("hybrid-couette-md-fdm", tmp_path, *REDUCED, *overrides)["metrics"]
 
 
 def test_hybrid_couette_md_reduced(tmp_path):
@@ -74,10 +68,7 @@ def test_hybrid_couette_md_reduced(tmp_path):
 @pytest.mark.parametrize("method", ["flux", "least_constraint", "maxwell_buffer", "relaxation"])
 def test_hybrid_couette_md_full(tmp_path, method):
     """Full size (H = 28, 810 atoms, t nu/H^2 = 1): the case's own checks."""
-    args = [sys.executable, "-m", "couplet.cli", "run", "hybrid-couette-md-fdm", "--out", str(tmp_path),
-            "--set", f"coupling.constraint={method}"]
-    subprocess.run(args, check=True, capture_output=True, timeout=3600)
-    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    m = couplet_run("hybrid-couette-md-fdm", tmp_path, f"coupling.constraint={method}", timeout=3600)["metrics"]
     assert m["max_mean_error"] < 0.05 and m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
 
 

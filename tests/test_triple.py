@@ -1,12 +1,11 @@
 """Multi-domain channel cases against the case's [reference.profile] (solvers/common/reference.py):
 the profile metric in a domain's own units, the refusals, and the two-layer DPD | FDM Couette."""
 import json
-import subprocess
-import sys
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from cli_run import couplet_run
 
 from couplet.interface.errors import ConfigError
 from couplet.run.case import from_dict, load_case
@@ -74,11 +73,7 @@ def test_multilayer_couette_reduced(tmp_path):
     """DPD (eta 0.876) on [0, 3] + overlap to 5, FDM (eta 0.438) on [3, 13], U = 2, flux imposition:
     the steady profile within 3 % of U of the two-layer reference in both domains (measured 0.7 %),
     while the one-fluid series is 9 % off (the reference discriminates); density flat to 5 %."""
-    args = [sys.executable, "-m", "couplet.cli", "run", "two-layer-couette-dpd-fdm", "--out", str(tmp_path)]
-    for o in MULTILAYER_REDUCED:
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=600)
-    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    m = couplet_run("two-layer-couette-dpd-fdm", tmp_path, *MULTILAYER_REDUCED, timeout=600)["metrics"]
     assert m["max_profile_error"] < 0.03
     assert m["profile_error_dpd"] < 0.03 and m["profile_error_fdm"] < 0.03
     assert m["mean_error_steady"] > 0.05          # the single-fluid start-up series misses the viscosity jump
@@ -100,11 +95,7 @@ def test_a_domain_in_its_own_units_gives_the_same_run(tmp_path):
     metrics = []
     for extra in ([], FDM_IN_OWN_UNITS):
         out = tmp_path / ("own" if extra else "case")
-        args = [sys.executable, "-m", "couplet.cli", "run", "two-layer-couette-dpd-fdm", "--out", str(out)]
-        for o in (*short, *extra):
-            args += ["--set", o]
-        subprocess.run(args, check=True, capture_output=True, timeout=600)
-        summary = json.loads((out / "summary.json").read_text())
+        summary = couplet_run("two-layer-couette-dpd-fdm", out, *short, *extra, timeout=600)
         metrics.append({k: v for k, v in summary["metrics"].items() if not any(t in k for t in TIMINGS)})
     assert summary["config"]["domains"]["fdm"]["units"]["velocity"] == 0.5
     assert metrics[0] == metrics[1]
@@ -117,11 +108,8 @@ def test_two_layer_poiseuille_reduced(tmp_path):
     """Body force g = 0.01 in both fluids, walls at rest, H = 13 (peak 1.171): the steady profile
     within 5 % of the peak in both domains at this size (measured 2.9 %: one realisation of 540 fluid
     particles, and the flux method's stress sits on the layer, 0.5 below the line where it is sampled)."""
-    args = [sys.executable, "-m", "couplet.cli", "run", "two-layer-poiseuille-dpd-fdm", "--out", str(tmp_path)]
-    for o in (*MULTILAYER_REDUCED, "reference.velocity=1.171"):
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=600)
-    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    m = couplet_run("two-layer-poiseuille-dpd-fdm", tmp_path, *MULTILAYER_REDUCED, "reference.velocity=1.171",
+                    timeout=600)["metrics"]
     assert m["max_profile_error"] < 0.05
     assert m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
 
@@ -155,11 +143,7 @@ def test_three_domain_couette_reduced(tmp_path):
     cross-section, t nu / H^2 = 1.2: the steady profile within 3 % of U in every subdomain (measured
     0.9 / 1.0 / 0.2 %), the two particle domains' steady means equal within 3 standard errors at the
     overlap cells (measured 0.9 and 0.5), density flat to 5 % near every truncation line (1.8 %)."""
-    args = [sys.executable, "-m", "couplet.cli", "run", "three-domain-couette-dpd-dpd-fdm", "--out", str(tmp_path)]
-    for o in THREE_REDUCED:
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=600)
-    m = json.loads((tmp_path / "summary.json").read_text())["metrics"]
+    m = couplet_run("three-domain-couette-dpd-dpd-fdm", tmp_path, *THREE_REDUCED, timeout=600)["metrics"]
     assert m["max_profile_error"] < 0.03
     assert all(m[f"profile_error_{d}"] < 0.03 for d in ("wall", "mid", "fdm"))
     assert m["density_flatness"] < 0.05 and m["mass_mismatch"] == 0
@@ -174,8 +158,7 @@ def test_three_domain_couette_reduced(tmp_path):
 @pytest.mark.timeout(3600)
 def test_full_size(tmp_path, case):
     """Full size (3-8 min each on one busy core per program): the case's own checks."""
-    args = [sys.executable, "-m", "couplet.cli", "run", case, "--out", str(tmp_path), "--strict"]
-    subprocess.run(args, check=True, capture_output=True, timeout=3600)
+    couplet_run(case, tmp_path, strict=True, timeout=3600)
 
 
 TRIPLE_REDUCED = ["domains.md.params.box=[6.0, 11.0, 6.0]", "domains.mid.params.box=[6.0, 6.0, 6.0]"]
@@ -187,12 +170,8 @@ def test_triple_decker_couette_runs_each_program_in_its_own_units(tmp_path):
     runs 900 steps and the DPD 180 per exchange of 7.2, the MD's run ends at its own t = 45, and no
     particle is gained or lost. (At this cross-section the steady profile is noise-limited, 5.9 % of U
     measured over the whole run; the steady checks are the shipped size's, test_full_size.)"""
-    args = [sys.executable, "-m", "couplet.cli", "run", "triple-decker-couette", "--out", str(tmp_path)]
-    for o in (*TRIPLE_REDUCED, "run.t_end=72.0", "domains.md.params.coupling.t_equil=10.0",
-              "domains.mid.params.coupling.t_equil=20.0"):
-        args += ["--set", o]
-    subprocess.run(args, check=True, capture_output=True, timeout=900)
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = couplet_run("triple-decker-couette", tmp_path, *TRIPLE_REDUCED, "run.t_end=72.0",
+                          "domains.md.params.coupling.t_equil=10.0", "domains.mid.params.coupling.t_equil=20.0")
     assert summary["domains"]["md"]["steps"] == 10 * 900 and summary["domains"]["mid"]["steps"] == 10 * 180
     progress = json.loads((tmp_path / "md" / "progress.json").read_text())
     assert progress["t"] == pytest.approx(45.0) and progress["t_end"] == pytest.approx(45.0)
