@@ -5,7 +5,7 @@ import pytest
 
 from couplet.run.case import from_dict
 from couplet.solvers.fdm.ns2d import MACGrid, lid_driven
-from couplet.run.twin import run_beside_peer, run_inprocess
+from couplet.run.twin import peer_case, run_beside_peer, run_inprocess
 
 # Ghia et al. 1982, Table I, Re = 100: u along the vertical centre line
 GHIA_Y = np.array([0.9766, 0.9688, 0.9609, 0.9531, 0.8516, 0.7344, 0.6172, 0.5, 0.4531, 0.2813, 0.1719,
@@ -57,15 +57,10 @@ def test_steady_state_does_not_depend_on_dt():
 
 def test_walls_from_an_interface_equal_the_built_in_lid(tmp_path):
     """A scripted peer drives the top wall through the interface: same flow as the built-in lid."""
-    raw = {"run": {"t_end": 0.5, "dt_comm": 0.05, "timeout": 20.0},
-           "domains": {"cavity": {"solver": "fdm", "params": {"problem": "cavity", "cavity": {
-               "n": 16, "lid": 0.0, "coupled": ["top"], "dt": 0.025}}},
-               "peer": {"solver": "peer.py"}},      # the scripted peer below, a third-party program
-           "interfaces": {"lid": {"domains": ["cavity", "peer"], "dim": 2, "fields": {
-               "wall_top": {"from": "peer", "spatial": {"kind": "nearest", "r": 1e-6}, "temporal": {"kind": "exact"}},
-               "velocity": {"from": "cavity", "spatial": {"kind": "exact"}, "temporal": {"kind": "exact"}}}}}}
-    (tmp_path / "peer.py").write_text("# stands for the scripted peer of the test\n")
-    case = from_dict(raw, "lid", "l.toml", case_dir=tmp_path)
+    solver = {"solver": "fdm", "params": {"problem": "cavity", "cavity": {
+        "n": 16, "lid": 0.0, "coupled": ["top"], "dt": 0.025}}}
+    case = peer_case(tmp_path, {"t_end": 0.5, "dt_comm": 0.05, "timeout": 20.0}, "cavity", solver, "peer", "lid", 2,
+                     "wall_top", "velocity")
     grid = MACGrid(16, 1.0, 0.01, 0.025)
     npts, tpts = grid.wall_points("top")
     pts = np.r_[npts, tpts]

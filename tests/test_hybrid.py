@@ -3,7 +3,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from cli_run import couplet_run
+from case_runs import assert_reduced_hybrid, couplet_run
 
 from couplet.run.case import load_case
 from couplet.interface.errors import ConfigError
@@ -194,12 +194,8 @@ def test_hybrid_couette_reduced(tmp_path):
     """L_p = 5, H = 13, 6 x 6 area (648 particles), t nu/H^2 = 1, least constraint: mean error within
     10 % of U at each time (one realisation of 540 fluid particles: the cell means' noise is about
     0.03-0.05), density near the line flat to 5 %, no particle gained or lost."""
-    flat = _run_case(tmp_path, "coupling.constraint=least_constraint")["metrics"]
-    assert flat["max_mean_error"] < 0.10
-    assert flat["mean_error_steady"] < 0.05
-    assert flat["density_flatness"] < 0.05
-    assert flat["mass_mismatch"] == 0
-    assert (tmp_path / "fdm" / "profiles.png").stat().st_size > 1000
+    m = _run_case(tmp_path, "coupling.constraint=least_constraint")["metrics"]
+    assert_reduced_hybrid(m, tmp_path)
 
 
 @pytest.mark.slow

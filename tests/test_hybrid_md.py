@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from cli_run import couplet_run
+from case_runs import assert_reduced_hybrid, couplet_run
 
 from couplet.interface.errors import ConfigError
 from couplet.run.case import load_case
@@ -56,11 +56,7 @@ def test_hybrid_couette_md_reduced(tmp_path):
     10 % of U = 2 at each time (one realisation: the cell means' noise is about 0.03-0.05 of U),
     density near the line flat to 5 %, no atom gained or lost; the MD's steady cells within 5 %."""
     m = _run(tmp_path, "coupling.constraint=least_constraint")
-    assert m["max_mean_error"] < 0.10
-    assert m["mean_error_steady"] < 0.05
-    assert m["density_flatness"] < 0.05
-    assert m["mass_mismatch"] == 0
-    assert (tmp_path / "fdm" / "profiles.png").stat().st_size > 1000
+    assert_reduced_hybrid(m, tmp_path)
 
 
 @pytest.mark.slow

@@ -32,16 +32,10 @@ def test_check_ports_names_the_field_and_lists_the_ports(sends, receives, match)
 
 
 CAVITY = """
-[run]
-t_end = 0.5
-dt_comm = 0.05
-[domains.cavity]
-solver = "fdm"
-[domains.cavity.params]
-problem = "cavity"
-cavity = { n = 8, lid = 0.0, coupled = ["top"], dt = 0.025 }
-[domains.peer]
-solver = "peer.py"
+run = { t_end = 0.5, dt_comm = 0.05 }
+[domains]
+cavity = { solver = "fdm", params = { problem = "cavity", cavity = { n = 8, lid = 0.0, coupled = ["top"], dt = 0.025 } } }
+peer = { solver = "peer.py" }
 [interfaces.lid]
 domains = ["cavity", "peer"]
 dim = 2

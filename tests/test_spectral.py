@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from couplet.run.case import from_dict
-from couplet.run.twin import run_beside_peer, run_inprocess
+from couplet.run.twin import peer_case, run_beside_peer, run_inprocess
 from couplet.solvers.common.analytic import startup_channel
 from couplet.solvers.spectral.channel import ChebyshevChannel
 from couplet.solvers.spectral.cheb import cheb, interpolate
@@ -68,14 +68,9 @@ def test_spectral_program_in_process(tmp_path):
 
 def test_wall_velocity_from_a_peer(tmp_path):
     """A scripted peer moves the top wall (u_top = 1 from t = 0): the result is start-up Couette."""
-    raw = {"run": {"t_end": 0.05, "dt_comm": 0.01, "timeout": 20.0},
-           "domains": {"channel": {"solver": "spectral", "params": {"n": 24, "u_top": 0.0}},
-                       "plate": {"solver": "plate.py"}},      # the scripted peer below, a third-party program
-           "interfaces": {"wall": {"domains": ["channel", "plate"], "dim": 1, "fields": {
-               "u_top": {"from": "plate", "spatial": {"kind": "nearest", "r": 1e-6}, "temporal": {"kind": "exact"}},
-               "u": {"from": "channel", "spatial": {"kind": "exact"}, "temporal": {"kind": "exact"}}}}}}
-    (tmp_path / "plate.py").write_text("# stands for the scripted peer of the test\n")
-    case = from_dict(raw, "wall", "w.toml", case_dir=tmp_path)
+    solver = {"solver": "spectral", "params": {"n": 24, "u_top": 0.0}}
+    case = peer_case(tmp_path, {"t_end": 0.05, "dt_comm": 0.01, "timeout": 20.0}, "channel", solver, "plate", "wall",
+                     1, "u_top", "u")
     from couplet.solvers.spectral.solver import run
 
     m, seen = run_beside_peer(case, "channel", tmp_path / "channel", run, "plate", {"u_top": ([[1.0]], [1.0])},

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from cli_run import couplet_run
+from case_runs import couplet_run
 
 from couplet.interface.errors import ConfigError
 from couplet.run.case import from_dict, load_case

@@ -142,23 +142,11 @@ def test_the_check_hook_sees_the_run_in_the_domains_own_time():
 
 def test_couplet_check_prints_the_mapping_viscosity_and_re(tmp_path):
     (tmp_path / "case.toml").write_text("""
-[run]
-t_end = 1.0
-[reference]
-length = 1.0
-velocity = 2.0
-[domains.c]
-solver = "spectral"
-[domains.c.params]
-nu = 1.25
-[domains.c.units]
-length = 2.0
-time = 5.0
-mass = 3.0
-[domains.d]
-solver = "dpd"
-[domains.d.units]
-nu = 0.292
+run = { t_end = 1.0 }
+reference = { length = 1.0, velocity = 2.0 }
+[domains]
+c = { solver = "spectral", params = { nu = 1.25 }, units = { length = 2.0, time = 5.0, mass = 3.0 } }
+d = { solver = "dpd", units = { nu = 0.292 } }
 """)
     out = subprocess.run([sys.executable, "-m", "couplet.cli", "check", str(tmp_path / "case.toml")],
                          capture_output=True, text=True)

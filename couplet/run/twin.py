@@ -23,7 +23,7 @@ from couplet.interface.errors import PeerFinished
 from couplet.solvers.common.driver import Context, own_unifaces
 from couplet.solvers.common.resolved import ResolvedCase
 
-from .case import Case, load_case, solver_params_class
+from .case import Case, from_dict, load_case, solver_params_class
 
 
 class _OneRank:
@@ -96,6 +96,20 @@ def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, di
     if alive:
         raise TimeoutError(f"run_inprocess({case.name}): threads {alive} still running")
     return results
+
+
+def peer_case(folder: Path, run: dict, domain: str, solver: dict, peer: str, interface: str, dim: int,
+              peer_sends: str, program_sends: str) -> Case:
+    """A case of one program (`domain`, its [domains] table `solver`) and a scripted third-party peer
+    joined by one interface: the peer sends `peer_sends` (nearest point), the program sends
+    `program_sends` (exact points), both with exact time stamps. For run_beside_peer."""
+    exact = {"kind": "exact"}
+    raw = {"run": run, "domains": {domain: solver, peer: {"solver": f"{peer}.py"}},
+           "interfaces": {interface: {"domains": [domain, peer], "dim": dim, "fields": {
+               peer_sends: {"from": peer, "spatial": {"kind": "nearest", "r": 1e-6}, "temporal": exact},
+               program_sends: {"from": domain, "spatial": exact, "temporal": exact}}}}}
+    (folder / f"{peer}.py").write_text("# stands for the scripted peer of the test\n")
+    return from_dict(raw, interface, f"{interface}.toml", case_dir=folder)
 
 
 def run_beside_peer(case: Case, domain: str, out, run, peer: str, sends: dict, times, reads: dict,
