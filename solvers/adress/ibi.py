@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from couplet.solvers.common.plots import save, subplots
 from couplet.solvers.md.potentials import WCA_RC, lj_params
 
 from .build import TETRA_BONDS, tetra_liquid
@@ -173,12 +174,7 @@ def main(argv=None) -> None:
     table.save(args.out / "cg_table.txt", how)
     np.savetxt(args.out / "com_rdf.txt", np.column_stack([r, g_ref, g]), fmt="%.6g",
                header=f"centre-of-mass RDF, bins of {dr:g}: r g_atomistic g_cg (the final table)\n" + how)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    fig, ax = subplots(2, 1, figsize=(6, 6), sharex=True)
     ax[0].plot(r, g_ref, "k-", label="atomistic")
     ax[0].plot(r, g, "r--", label="CG (IBI table, DPD)")
     ax[0].set_ylabel("g(r) of the centres of mass")
@@ -187,9 +183,7 @@ def main(argv=None) -> None:
     ax[1].set_ylim(-1.0, 3.0)
     ax[1].set_ylabel("U_CG / kT")
     ax[1].set_xlabel("r")
-    fig.tight_layout()
-    fig.savefig(args.out / "com_rdf.png", dpi=100)
-    plt.close(fig)
+    save(fig, args.out / "com_rdf.png", dpi=100)
 
 
 if __name__ == "__main__":

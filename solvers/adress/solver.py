@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from couplet.interface.errors import ConfigError
+from couplet.solvers.common.plots import save, subplots
 from couplet.solvers.md.potentials import WCA_RC, lj_params
 
 from .build import TETRA_BONDS, tetra_liquid
@@ -186,12 +187,7 @@ def _write(out, prof, rho0, kT_mean, tf, p, tf_log, density_deviation) -> None:
                 f" production density_deviation {density_deviation:.4f} (bins {p.bin_width:g})")
     if not p.plots:
         return
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    fig, ax = subplots(2, 1, figsize=(6, 6), sharex=True)
     ax[0].plot(prof.centres, rho / rho0, "o-")
     ax[0].axhline(1.0, color="k", lw=0.5)
     ax[0].set_ylabel("rho / rho0")
@@ -204,6 +200,4 @@ def _write(out, prof, rho0, kT_mean, tf, p, tf_log, density_deviation) -> None:
             for sgn in (-1, 1):
                 a.axvline(p.centre + sgn * edge, color="grey", ls=":", lw=0.8)
     ax[0].set_title(f"AdResS tetrahedral liquid ({p.form}, thermostat {p.thermostat})")
-    fig.tight_layout()
-    fig.savefig(out / "profiles.png", dpi=100)
-    plt.close(fig)
+    save(fig, out / "profiles.png", dpi=100)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from couplet.solvers.common.plots import save, subplots
 from couplet.solvers.particles import pairs
 from couplet.solvers.particles import fluctuation_report
 from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average, load_kernels
@@ -264,33 +265,22 @@ def _reverse_poiseuille_viscosity(y, u, Ly, force_density):
 
 
 def _plots(out: Path, m, y, prof) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     if m.rdf is not None and m.rdf.norm:
-        fig, ax = plt.subplots(figsize=(5, 3.5))
+        fig, ax = subplots(figsize=(5, 3.5))
         ax.plot(m.rdf.r, m.rdf.g)
         ax.axhline(1.0, color="0.6", lw=0.8)
         ax.set(xlabel="r / rc", ylabel="g(r)", title="radial distribution function")
-        fig.tight_layout()
-        fig.savefig(out / "rdf.png", dpi=110)
-        plt.close(fig)
+        save(fig, out / "rdf.png", dpi=110)
     if m.series["step"]:
         t = np.asarray(m.series["step"]) * m.P.dt
-        fig, ax = plt.subplots(2, 1, figsize=(6, 4.5), sharex=True)
+        fig, ax = subplots(2, 1, figsize=(6, 4.5), sharex=True)
         ax[0].plot(t, m.series["kT"])
         ax[0].set_ylabel("kT")
         ax[1].plot(t, m.series["pressure"])
         ax[1].set(ylabel="pressure", xlabel="t")
-        fig.tight_layout()
-        fig.savefig(out / "thermo.png", dpi=110)
-        plt.close(fig)
-    fig, ax = plt.subplots(1, 3, figsize=(10, 3.2))
+        save(fig, out / "thermo.png", dpi=110)
+    fig, ax = subplots(1, 3, figsize=(10, 3.2))
     for a, key in zip(ax, ("density", "vx", "temperature")):
         a.plot(y, prof[key], "o-", ms=3)
         a.set(xlabel="y", title=key)
-    fig.tight_layout()
-    fig.savefig(out / "profiles.png", dpi=110)
-    plt.close(fig)
+    save(fig, out / "profiles.png", dpi=110)

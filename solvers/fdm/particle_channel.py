@@ -28,6 +28,7 @@ import numpy as np
 from couplet.interface.errors import ConfigError
 from couplet.solvers.common.analytic import startup_channel
 from couplet.solvers.common.output import write_fields
+from couplet.solvers.common.plots import save, subplots
 from couplet.solvers.common.ports import wire
 from couplet.solvers.common.reference import profile_metrics
 
@@ -136,12 +137,7 @@ def run_particle_channel(ctx) -> dict:
 
 
 def _plot(path, curves, H, c) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = subplots(figsize=(5, 5))
     yy = np.linspace(0.0, H, 200)
     for i, (label, t, yc, up, yg, ug, exact) in enumerate(curves):
         col = f"C{i}"
@@ -152,6 +148,4 @@ def _plot(path, curves, H, c) -> None:
     ax.set_xlabel("u")
     ax.set_ylabel("y")
     ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path, dpi=110)

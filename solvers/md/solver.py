@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from couplet.solvers.common.plots import save, subplots
 from couplet.solvers.particles.analysis import RDF, RDF_MAX_PARTICLES, Profiles, block_average, load_kernels
 from couplet.solvers.common.output import SnapshotWriter, write_fields
 from couplet.solvers.particles.health import TemperatureBand, check_motion
@@ -183,17 +184,10 @@ class Recorder:
 
 
 def _plot(path, x, y, xlabel, ylabel, title) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.5))
+    fig, ax = subplots(figsize=(5, 3.5))
     ax.plot(x, y)
     ax.axhline(1.0 if ylabel.startswith("g") else 0.0, color="0.7", lw=0.8)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from couplet.solvers.common.plots import save, subplots
+
 from . import fluctuations as fl
 from . import hydrodynamics as hd
 
@@ -125,13 +127,8 @@ def write_shear_h5(path: Path, report: dict) -> None:
 
 def plot_shear(path: Path, report: dict) -> None:
     """T2, T1 and L ACFs per k0 (band: one block error) against exp(-nu alpha), (k0/k) exp(-nu alpha)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     modes = report["modes"]
-    fig, axes = plt.subplots(len(modes), 3, figsize=(11, 3.0 * len(modes)), squeeze=False)
+    fig, axes = subplots(len(modes), 3, figsize=(11, 3.0 * len(modes)), squeeze=False)
     for row, rec in zip(axes, modes):
         t = rec["t"]
         for ax, name in zip(row, ("T2", "T1", "L")):
@@ -145,9 +142,7 @@ def plot_shear(path: Path, report: dict) -> None:
             ax.set(xlabel="t", title=f"gdot = {report['shear_rate']:g}, k0 / 2 pi = {k0.tolist()}: C_{name}")
             ax.title.set_fontsize(8)
         row[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)
 
 
 def write_h5(path: Path, report: dict, series: fl.ModeSeries | None = None) -> None:
@@ -206,13 +201,8 @@ class StoredSeries:
 def plot(path: Path, report: dict, nu_ref: float | None = None, c_ref: float | None = None) -> None:
     """ACFs (band: one block error) against the theory with the fitted parameters (solid) and with
     the reference nu, c_T (dashed, Gamma_T fitted): one row per wave vector."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     modes = report["modes"]
-    fig, axes = plt.subplots(len(modes), 4, figsize=(14, 3.0 * len(modes)), squeeze=False)
+    fig, axes = subplots(len(modes), 4, figsize=(14, 3.0 * len(modes)), squeeze=False)
     for row, rec in zip(axes, modes):
         k, t = float(np.linalg.norm(rec["k"])), rec["t"]
         fits = {
@@ -238,6 +228,4 @@ def plot(path: Path, report: dict, nu_ref: float | None = None, c_ref: float | N
             ax.set(xlabel="t", title=f"|k| = {k:.3f}: {title}")
             ax.title.set_fontsize(8)
         row[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from couplet.solvers.common.output import SnapshotWriter, write_fields
+from couplet.solvers.common.plots import save, subplots
 
 
 def gather_snapshot(system, step: int):
@@ -39,18 +40,11 @@ def write(out: Path, rec, metrics: dict) -> None:
 
 
 def _plot_profiles(path: Path, profiles) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(4.5, 3.5))
+    fig, ax = subplots(figsize=(4.5, 3.5))
     for t, y, u, ua in profiles:
         ax.plot(u, y, "o", ms=3, label=f"SPH t={t:.3g}")
         ax.plot(ua, y, "k-", lw=0.8)
     ax.set_xlabel("u_x")
     ax.set_ylabel("y")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path, dpi=110)
