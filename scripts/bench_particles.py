@@ -165,27 +165,16 @@ def rng_share(sim, reps=20):
 
 
 def _make_constant_pair():
+    """The DPD pair function with the counter-based random number replaced by a constant."""
     from numba import njit
 
-    from couplet.solvers.dpd.kernels import _weight_r
+    from couplet.solvers.dpd.kernels import make_dpd_pair
 
     @njit(inline="always")
-    def pair(i, j, dx, dy, dz, r2, data, par):
-        v, ids, types = data
-        key, a_t, g_t, s_t, inv_rc, p, rc = par
-        ti = types[i]
-        tj = types[j]
-        r = np.sqrt(r2)
-        rinv = 1.0 / r
-        w = 1.0 - r * inv_rc
-        wr = _weight_r(w, p)
-        edv = (dx * (v[i, 0] - v[j, 0]) + dy * (v[i, 1] - v[j, 1]) + dz * (v[i, 2] - v[j, 2])) * rinv
-        xi = 0.5                           # the counter-based number replaced by a constant
-        a = a_t[ti, tj]
-        fm = (a * w + (s_t[ti, tj] * xi - g_t[ti, tj] * wr * edv) * wr) * rinv
-        return fm * dx, fm * dy, fm * dz, 0.5 * a * rc * w * w
+    def constant_uniform(key, id_i, id_j):
+        return 0.5
 
-    return pair
+    return make_dpd_pair(constant_uniform)
 
 
 _dpd_pair_constant_xi = None

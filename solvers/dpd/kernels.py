@@ -32,25 +32,36 @@ def _weight_r(w, p):
     return w ** p
 
 
-@njit(inline="always")
-def dpd_pair(i, j, dx, dy, dz, r2, data, par):
-    """Conservative + dissipative + random DPD force on i from j.
+def make_dpd_pair(uniform):
+    """The DPD pair function with its random number xi = uniform(key, id_i, id_j).
 
-    data = (vt [n,3], id [n], type [n]); par = (key, a [T,T], gamma [T,T], sigma/sqrt(dt) [T,T], 1/rc, p, rc)
+    Runs use `pair_uniform`; scripts/bench_particles.py passes a constant to price the generator.
     """
-    v, ids, types = data
-    key, a_t, g_t, s_t, inv_rc, p, rc = par
-    ti = types[i]
-    tj = types[j]
-    r = np.sqrt(r2)
-    rinv = 1.0 / r
-    w = 1.0 - r * inv_rc
-    wr = _weight_r(w, p)
-    edv = e_dot_vij(i, j, dx, dy, dz, rinv, v)
-    xi = pair_uniform(key, ids[i], ids[j])
-    a = a_t[ti, tj]
-    fm = (a * w + dpd_thermostat(xi, edv, wr, g_t[ti, tj], s_t[ti, tj])) * rinv
-    return fm * dx, fm * dy, fm * dz, 0.5 * a * rc * w * w
+
+    @njit(inline="always")
+    def dpd_pair(i, j, dx, dy, dz, r2, data, par):
+        """Conservative + dissipative + random DPD force on i from j.
+
+        data = (vt [n,3], id [n], type [n]); par = (key, a [T,T], gamma [T,T], sigma/sqrt(dt) [T,T], 1/rc, p, rc)
+        """
+        v, ids, types = data
+        key, a_t, g_t, s_t, inv_rc, p, rc = par
+        ti = types[i]
+        tj = types[j]
+        r = np.sqrt(r2)
+        rinv = 1.0 / r
+        w = 1.0 - r * inv_rc
+        wr = _weight_r(w, p)
+        edv = e_dot_vij(i, j, dx, dy, dz, rinv, v)
+        xi = uniform(key, ids[i], ids[j])
+        a = a_t[ti, tj]
+        fm = (a * w + dpd_thermostat(xi, edv, wr, g_t[ti, tj], s_t[ti, tj])) * rinv
+        return fm * dx, fm * dy, fm * dz, 0.5 * a * rc * w * w
+
+    return dpd_pair
+
+
+dpd_pair = make_dpd_pair(pair_uniform)
 
 
 @njit(inline="always")

@@ -44,6 +44,10 @@ def _source_digest(pair_fn) -> str:
     for path in files:
         digest.update(path.read_bytes())
     digest.update(pair_fn.py_func.__qualname__.encode())
+    for cell in pair_fn.py_func.__closure__ or ():     # a pair function made by a factory: what it closes over
+        fn = getattr(cell.cell_contents, "py_func", cell.cell_contents)
+        if inspect.isfunction(fn):
+            digest.update(Path(inspect.getfile(fn)).read_bytes() + fn.__qualname__.encode())
     return digest.hexdigest()
 
 
