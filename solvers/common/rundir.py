@@ -26,10 +26,19 @@ from pathlib import Path
 LAUNCH_TIME_ENV = "COUPLET_LAUNCH_TIME"
 
 
+class _RunFile:
+    """A file or folder at the top of the run folder: `RunDir(RUN).case_file` is RUN/case.json."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __get__(self, run, owner=None):
+        return self if run is None else run.path / self.name
+
+
 class RunDir:
     """Paths and atomic reads and writes of one run folder."""
 
-    CASE, SUMMARY, JOB_LOG, MULTI_PROG = "case.json", "summary.json", "mpiexec.log", "multi-prog.conf"
     PROGRESS, RESULT = "progress.json", "result.json"
 
     def __init__(self, path: str | Path):
@@ -39,25 +48,11 @@ class RunDir:
         return f"RunDir({str(self.path)!r})"
 
     # --- the layout ---
-    @property
-    def case_file(self) -> Path:
-        return self.path / self.CASE
-
-    @property
-    def summary_file(self) -> Path:
-        return self.path / self.SUMMARY
-
-    @property
-    def job_log(self) -> Path:
-        return self.path / self.JOB_LOG
-
-    @property
-    def multi_prog_file(self) -> Path:
-        return self.path / self.MULTI_PROG
-
-    @property
-    def record_dir(self) -> Path:
-        return self.path / "record"
+    case_file = _RunFile("case.json")
+    summary_file = _RunFile("summary.json")
+    job_log = _RunFile("mpiexec.log")
+    multi_prog_file = _RunFile("multi-prog.conf")
+    record_dir = _RunFile("record")
 
     def domain(self, name: str) -> Path:
         """RUN/DOMAIN: one domain's output folder (snapshots, plots, checkpoints go here too)."""

@@ -59,6 +59,19 @@ def mode_sums(x, v, m, k) -> np.ndarray:
                       np.ascontiguousarray(k, float))[:-3].reshape(len(k), 8)
 
 
+@njit(inline="always")
+def add_mode_terms(out, o, c, s, mv0, mv1, mv2):
+    """out[o:o+8] += [Re, Im] of exp(-i k.x) and of m v_a exp(-i k.x), with (c, s) = [Re, Im] exp(-i k.x)."""
+    out[o] += c
+    out[o + 1] += s
+    out[o + 2] += mv0 * c
+    out[o + 3] += mv0 * s
+    out[o + 4] += mv1 * c
+    out[o + 5] += mv1 * s
+    out[o + 6] += mv2 * c
+    out[o + 7] += mv2 * s
+
+
 @njit(cache=True, fastmath=True)
 def sample_row(x, v, m, k):
     """One sample as a real row (ranks add them): the (K, 8) `mode_sums` flattened, then N,
@@ -70,15 +83,7 @@ def sample_row(x, v, m, k):
         for q in range(nk):
             ph = k[q, 0] * x[i, 0] + k[q, 1] * x[i, 1] + k[q, 2] * x[i, 2]
             c, s = np.cos(ph), -np.sin(ph)
-            o = 8 * q
-            out[o] += c
-            out[o + 1] += s
-            out[o + 2] += mv0 * c
-            out[o + 3] += mv0 * s
-            out[o + 4] += mv1 * c
-            out[o + 5] += mv1 * s
-            out[o + 6] += mv2 * c
-            out[o + 7] += mv2 * s
+            add_mode_terms(out, 8 * q, c, s, mv0, mv1, mv2)
         out[nk * 8 + 1] += m[i]
         out[nk * 8 + 2] += (mv0 * mv0 + mv1 * mv1 + mv2 * mv2) / 3.0
     out[nk * 8] = x.shape[0]

@@ -28,7 +28,7 @@ import time
 import numpy as np
 from numba import njit
 
-from .fluctuations import Correlation, mode_basis
+from .fluctuations import Correlation, add_mode_terms, mode_basis
 
 
 @njit(cache=True, fastmath=True)
@@ -46,15 +46,7 @@ def sheared_sample_row(x, v, m, k_first, dky, n_orig):
             dph = dky[q] * x[i, 1]
             rc, rs = np.cos(dph), -np.sin(dph)
             for o in range(n_orig):
-                b = 8 * (o * nk + q)
-                out[b] += c
-                out[b + 1] += s
-                out[b + 2] += mv0 * c
-                out[b + 3] += mv0 * s
-                out[b + 4] += mv1 * c
-                out[b + 5] += mv1 * s
-                out[b + 6] += mv2 * c
-                out[b + 7] += mv2 * s
+                add_mode_terms(out, 8 * (o * nk + q), c, s, mv0, mv1, mv2)
                 c, s = c * rc - s * rs, c * rs + s * rc
         out[n_orig * nk * 8 + 1] += m[i]
         out[n_orig * nk * 8 + 2] += (mv0 * mv0 + mv1 * mv1 + mv2 * mv2) / 3.0

@@ -47,15 +47,7 @@ def slab_sample_row(x, v, m, k, edges, axis):
         for q in range(nk):
             ph = k[q, 0] * x[i, 0] + k[q, 1] * x[i, 1] + k[q, 2] * x[i, 2]
             c, sn = np.cos(ph), -np.sin(ph)
-            o = b + 8 * q
-            out[o] += c
-            out[o + 1] += sn
-            out[o + 2] += mv0 * c
-            out[o + 3] += mv0 * sn
-            out[o + 4] += mv1 * c
-            out[o + 5] += mv1 * sn
-            out[o + 6] += mv2 * c
-            out[o + 7] += mv2 * sn
+            fl.add_mode_terms(out, b + 8 * q, c, sn, mv0, mv1, mv2)
         out[b + 8 * nk] += 1.0
         out[b + 8 * nk + 1] += m[i]
         out[b + 8 * nk + 2] += (mv0 * mv0 + mv1 * mv1 + mv2 * mv2) / 3.0
