@@ -2,7 +2,6 @@
 for the peer, and the replayed program computes bit for bit what it computed in the coupled run."""
 import json
 import shutil
-import threading
 
 import h5py
 import numpy as np
@@ -12,6 +11,7 @@ from couplet.interface import CouplingError, Hub, create_unifaces, spatial, temp
 from couplet.interface.record import RECORD_ENV, REPLAY_ENV, ReplayDivergence, digest
 from couplet.run.launch import run_case
 from couplet.run.replay import replay
+from couplet.run.twin import run_in_threads
 
 X = np.linspace(0.0, 1.0, 9)[:, None]
 
@@ -41,22 +41,7 @@ def _b(hub, out, steps=6, gain=1.0):
 
 
 def _coupled(hub, out):
-    errors = []
-
-    def guard(fn, *args):
-        try:
-            fn(*args)
-        except BaseException as exc:  # re-raised in the test thread
-            errors.append(exc)
-
-    threads = [threading.Thread(target=guard, args=(_a, hub)), threading.Thread(target=guard, args=(_b, hub, out))]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join(30)
-        assert not th.is_alive()
-    if errors:
-        raise errors[0]
+    run_in_threads({"a": lambda: _a(hub), "b": lambda: _b(hub, out)}, 30)
 
 
 def test_digest_sees_every_bit_of_a_frame():

@@ -1,6 +1,6 @@
 """Coupled restart: a two-program job stopped halfway and restarted continues bit for bit."""
+import functools
 import pickle
-import threading
 
 import numpy as np
 import pytest
@@ -8,6 +8,7 @@ import pytest
 from couplet.interface import CouplingError, Hub, create_unifaces, spatial, temporal
 from couplet.run.launch import run_case
 from couplet.run.replay import compare
+from couplet.run.twin import run_in_threads
 
 X = np.linspace(0.0, 1.0, 7)[:, None]
 STEPS, HALF = 8, 4
@@ -40,22 +41,8 @@ def _side(hub, me, peer, saved, start=None, stop=None, timeout=60.0):
 
 
 def _job(**kw):
-    hub, saved, errors = Hub(), {}, []
-
-    def guard(*args):
-        try:
-            _side(*args, **kw)
-        except BaseException as exc:  # re-raised in the test thread
-            errors.append(exc)
-
-    threads = [threading.Thread(target=guard, args=(hub, a, b, saved)) for a, b in (("a", "b"), ("b", "a"))]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join(60)
-        assert not th.is_alive()
-    if errors:
-        raise errors[0]
+    hub, saved = Hub(), {}
+    run_in_threads({a: functools.partial(_side, hub, a, b, saved, **kw) for a, b in (("a", "b"), ("b", "a"))}, 60)
     return saved
 
 
@@ -99,11 +86,7 @@ def test_checkpoint_must_follow_the_commit_of_its_time():
         u.commit(1.0)
         u.close()
 
-    threads = [threading.Thread(target=a), threading.Thread(target=b)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join(30)
+    run_in_threads({"a": a, "b": b}, 30)
     assert out == {"ok": True}
 
 

@@ -12,6 +12,7 @@ only its own Params and interfaces.
 """
 from __future__ import annotations
 
+import functools
 import importlib
 import json
 import logging
@@ -55,15 +56,40 @@ def context(case: Case, domain: str, out, unifaces: dict, comm=None, log=None) -
                    own, log or logging.getLogger(f"couplet.twin.{domain}"), units=units)
 
 
+def run_in_threads(jobs: dict, timeout: float) -> dict:
+    """Run each job (name -> callable) in its own thread, as the peers of one Hub, and wait for all:
+    returns name -> the job's return value. The first failure is re-raised, one that is not a
+    PeerFinished first (that only echoes another job's end); a job still running after `timeout`
+    is a TimeoutError."""
+    results: dict = {}
+    errors: dict[str, BaseException] = {}
+
+    def worker(name: str) -> None:
+        try:
+            results[name] = jobs[name]()
+        except BaseException as exc:  # noqa: BLE001 -- re-raised below, in the caller's thread
+            errors[name] = exc
+
+    threads = [threading.Thread(target=worker, args=(n,), name=f"twin-{n}", daemon=True) for n in jobs]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout)
+    if errors:
+        raise sorted(errors.values(), key=lambda exc: isinstance(exc, PeerFinished))[0]
+    alive = [t.name for t in threads if t.is_alive()]
+    if alive:
+        raise TimeoutError(f"threads {alive} still running after {timeout:g} s")
+    return results
+
+
 def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, dict]:
     """Run all domains of `case` (name, path or Case) in threads; returns domain -> metrics."""
     case = case if isinstance(case, Case) else load_case(case, overrides)
     out = Path(out)
     hub = Hub()
-    results: dict[str, dict] = {}
-    errors: dict[str, BaseException] = {}
 
-    def worker(name: str) -> None:
+    def domain(name: str) -> dict:
         dom = case.domains[name]
         interfaces = case.interfaces_of(name)
         unifaces = {}
@@ -73,10 +99,9 @@ def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, di
             (out / name).mkdir(parents=True, exist_ok=True)
             ctx = context(case, name, out / name, unifaces)
             run = importlib.import_module(f"{dom.module}.solver").run
-            results[name] = run(ctx) or {}
+            metrics = run(ctx) or {}
             ctx.ledger.write(out / name, ctx.comm)        # RUN/DOMAIN/audit.json, as under couplet run
-        except BaseException as exc:  # noqa: BLE001 -- reported below
-            errors[name] = exc
+            return metrics
         finally:
             for u in unifaces.values():
                 try:
@@ -84,18 +109,7 @@ def run_inprocess(case, out, overrides: list[str] | None = None) -> dict[str, di
                 except Exception:  # noqa: BLE001
                     pass
 
-    threads = [threading.Thread(target=worker, args=(n,), name=f"twin-{n}", daemon=True) for n in case.domains]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(case.run.timeout * 2)
-    if errors:
-        first = sorted(errors.items(), key=lambda kv: isinstance(kv[1], PeerFinished))[0][1]
-        raise first
-    alive = [t.name for t in threads if t.is_alive()]
-    if alive:
-        raise TimeoutError(f"run_inprocess({case.name}): threads {alive} still running")
-    return results
+    return run_in_threads({n: functools.partial(domain, n) for n in case.domains}, case.run.timeout * 2)
 
 
 def peer_case(folder: Path, run: dict, domain: str, solver: dict, peer: str, interface: str, dim: int,
