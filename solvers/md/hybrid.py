@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from couplet.solvers.particles.boundaries import TruncationLine
+from couplet.solvers.particles.constraints import Layers
 from couplet.solvers.particles.health import StabilityError
 from couplet.solvers.particles.hybrid import ParticleCoupling, check_schedule
 from couplet.solvers.particles.integrate import kick, kick_drift
@@ -152,8 +153,10 @@ def run_hybrid(ctx) -> dict:
     sim = HybridMD(P, ctx.comm, run.seed, lines, run.timeout)
     area = P.box[0] * P.box[2]
     ex = ParticleCoupling(ctx, sim, c, sim.walls.y_lo, sim.walls.y_hi, area, 1.0, P.T, P.dt, run.seed, "MD")
-    sim.constraint = ex.constraint
+    # at rest with the constraints that act at rest (not the Maxwell buffer: constraints.MaxwellBuffer)
+    sim.constraint = Layers([s.constraint for s in ex.sides if s.constraint.at_rest])
     equilibrate(sim, int(round(c.t_equil / P.dt)))
+    sim.constraint = ex.constraint
     sim.body_force = P.body_force       # from the coupled run's first step on (its first half-kick has none)
     sim.walls.counts[:] = 0.0
     sim.walls.samples = 0

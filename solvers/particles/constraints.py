@@ -97,6 +97,7 @@ class Constraint:
 
     name = ""
     needs = "velocity"            # what the continuum must send: "velocity" or "stress"
+    at_rest = True                # acts during the equilibration at rest (MD: see MaxwellBuffer)
 
     def __init__(self, layer, area: float, mass: float, kT: float, dt: float, seed: int = 1, sublayers: int = 4,
                  line: str = "top", rank: int = 0, **params):
@@ -168,9 +169,19 @@ class Relaxation(Constraint):
 class MaxwellBuffer(Constraint):
     """reset = "all" (Hadjiconstantinou & Patera) or "tangential": v_x, v_z only, v_y kept (the normal
     dynamics the boundary pressure force balances: a dense LJ fluid's near-line structure does not
-    survive a normal reset every step)."""
+    survive a normal reset every step).
+
+    A reset every step makes the layer overdamped: the displacement per step is dt times a fresh
+    Maxwellian, a Brownian walk with D = kT dt / 2m (0.0028 for LJ at T = 1.1, dt = 0.005, some 30
+    times below the liquid's own). Its equilibrium structure is still the canonical one (a fresh
+    Maxwellian is the exact conditional distribution of the momenta), but it relaxes over ~100 time
+    units: a start lattice persists in it, and the adaptive boundary force, iterated on windows of a
+    few time units, chases a response that does not come and winds up (density ripple 0.10-0.23 next
+    to the line at rest, measured). Hence `at_rest = False`: the MD hybrid equilibrates with the
+    layer's ordinary dynamics (same equilibrium, fast) and resets from time 0 on."""
 
     name = "maxwell_buffer"
+    at_rest = False
 
     def __init__(self, *args, reset: str = "all", **kw):
         super().__init__(*args, **kw)

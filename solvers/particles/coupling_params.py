@@ -40,6 +40,9 @@ class CouplingParams:
     t_equil: float = 100.0              # equilibration at rest before the coupled time 0 (the adaptive force iterates)
     target_time: Literal["linear", "hold"] = "linear"   # the peers' data within an interval
     maxwell_reset: Literal["all", "tangential"] = "all"  # maxwell_buffer: reset v (all) or v_x, v_z only
+    modes_every: int = 0                # opt-in: sample the transverse modes in the cells every this many steps (0: off)
+    modes: list[int] = (1, 2)           # their wave numbers n: k = (0, 0, 2 pi n / L_z)
+    modes_lag: float = 10.0             # the longest lag of their ACFs (slab_modes.h5)
     bottom: Literal["wall", "truncation"] = "wall"
     top: Literal["wall", "truncation"] = "truncation"
     top_target: str = "u_continuum"            # the field feeding the top layer's target velocity
@@ -54,6 +57,10 @@ class CouplingParams:
         require(self.sublayers >= 1, "sublayers", f"must be >= 1, got {self.sublayers}")
         require(self.bin > 0, "bin", f"must be > 0, got {self.bin}")
         require(self.t_equil >= 0, "t_equil", f"must be >= 0, got {self.t_equil}")
+        require(self.modes_every >= 0, "modes_every", f"must be >= 0 (0: no mode sampling), got {self.modes_every}")
+        require(len(self.modes) > 0 and all(int(n) == n and n > 0 for n in self.modes), "modes",
+                f"must be positive whole wave numbers, got {list(self.modes)}")
+        require(self.modes_lag > 0, "modes_lag", f"must be > 0, got {self.modes_lag}")
         if self.hybrid:
             require(self.truncated, "top", "the hybrid mode needs at least one side 'truncation' (bottom, top)")
             names = [n for s in self.truncated for n in (self.target_field(s), self.stress_field(s))]

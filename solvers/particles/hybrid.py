@@ -14,6 +14,12 @@ at the line for the flux method) stamped t_k for the next interval: a lagged (Ja
 Within the interval the target is extrapolated linearly from the last two frames
 (`coupling.target_time = "linear"`; "hold" keeps the frame of t_k).
 
+Opt-in (`coupling.modes_every` > 0): the transverse modes k = (0, 0, 2 pi n / L_z) of the velocity
+about the latest interval's cell means, in every cell (slab_modes.SlabModeSampler: the cells are the
+slabs), sampled every modes_every steps of the coupled run; `finish` writes their ACFs
+(slab_modes.h5, slab_modes.png): the fluctuations at increasing distance from a constraint layer
+(scripts/hybrid_fluctuations.py compares them with a periodic run of the same fluid).
+
 The simulation object handed to the constraints must offer `system.p` (the particles), `dec`
 (allreduce, rank) and `n_fluid` (types below it are fluid).
 """
@@ -32,6 +38,7 @@ from couplet.solvers.common.ports import wire
 from couplet.solvers.common.reference import profile_metrics
 
 from .analysis import block_average
+from .slab_modes import SlabModeSampler, analyse_slabs, plot_slabs, write_slabs_h5
 from .constraints import Layers, make_constraint
 from .coupling_params import BLOCKS, SEND_PORT, check_schedule, coupling_ports  # noqa: F401 (re-exported)
 
@@ -84,6 +91,7 @@ class ParticleCoupling:
     def __init__(self, ctx, sim, c, y_lo: float, y_hi: float, area: float, mass: float, kT: float, dt: float,
                  seed: int, solver: str = "DPD"):
         self.ctx, self.sim, self.c, self.dt, self.area = ctx, sim, c, float(dt), float(area)
+        self.mass = float(mass)
         self.y0 = float(y_lo)
         self.L = float(y_hi) - self.y0
         self.nb = max(1, int(round(self.L / c.bin)))
@@ -115,12 +123,32 @@ class ParticleCoupling:
         self.history = []          # (t, mean, sem) per interval
         self.coupling_s = 0.0
         self._targets = []
+        self.modes = None          # the opt-in slab-mode sampler (coupling.modes_every)
+        if c.modes_every > 0:
+            lz = float(sim.system.box[2])
+            k = [[0.0, 0.0, 2.0 * np.pi * n / lz] for n in c.modes]
+            self.modes = SlabModeSampler(k, self.y0 + np.arange(self.nb + 1) * self.width, axis=1,
+                                         allreduce=sim.dec.allreduce if sim.dec.size > 1 else None)
+            self._mode_steps = 0
 
     def sample(self):
         p = self.sim.system.p
         out = np.zeros((2, self.nb))
         cell_sums(p.x, p.v, p.type, p.wlocal, p.n, self.sim.n_fluid, self.y0, self.width, self.nb, out)
         self.step_sums.append(out)
+
+    def sample_modes(self):
+        """Every modes_every-th step: own fluid particles' modes, v_x about the latest interval's cell means."""
+        self._mode_steps += 1
+        if self._mode_steps % self.c.modes_every:
+            return
+        p = self.sim.system.p
+        own = (p.wlocal[: p.n] > 0.5) & (p.type[: p.n] < self.sim.n_fluid)
+        x, v = p.x[: p.n][own], p.v[: p.n][own].copy()
+        if self.history:
+            cell = np.clip(((x[:, 1] - self.y0) / self.width).astype(np.int64), 0, self.nb - 1)
+            v[:, 0] -= self.history[-1][1][cell]
+        self.modes.sample(x, v, self.mass)
 
     def means(self):
         sums = self.sim.dec.allreduce(np.array(self.step_sums))     # [steps, 2, nb]
@@ -172,6 +200,8 @@ class ParticleCoupling:
                 self.set_targets(j)
                 step()
                 self.sample()
+                if self.modes is not None:
+                    self.sample_modes()
             if after_interval is not None:
                 after_interval()
             self.push((k + 1) * dt_comm)
@@ -188,14 +218,21 @@ class ParticleCoupling:
         crossed = float(sim.dec.allreduce(np.array([float(sum(ln.crossed for ln in lines if ln is not None))]))[0])
         if sim.dec.rank != 0:
             return {}
+        out = Path(self.ctx.out)
+        mode_metrics = {}
+        if self.modes is not None:
+            rep = analyse_slabs(self.modes, self.c.modes_every * self.dt, self.c.modes_lag)
+            write_slabs_h5(out / "slab_modes.h5", rep)
+            plot_slabs(out / "slab_modes.png", rep)
+            mode_metrics = {"modes_s": self.modes.seconds}
         nb = counts.shape[1] - 1
         slab = self.area * width / nb
         rho_bulk = counts[0, nb] / (self.area * (sim.walls.channel - 2.0 * width))
         near = [counts[i, :nb] / slab / rho_bulk - 1.0 for i, ln in enumerate(lines) if ln is not None]
+        beyond = np.arange(nb) * (width / nb) >= self.c.layer - 1e-9 * width   # slabs wholly below the layer
         times = np.array([h[0] for h in self.history])
         means = np.array([h[1] for h in self.history])
         sems = np.array([h[2] for h in self.history])
-        out = Path(self.ctx.out)
         write_fields(out, {"cells": ("y", self.centres, {"u_mean_final": means[-1]})}, {"time": float(times[-1])})
         np.savez(out / "history.npz", t=times, y=self.centres, u=means, sem=sems)
         rate = (lambda x: x / loop_s) if loop_s > 0 else (lambda x: float("nan"))
@@ -208,6 +245,9 @@ class ParticleCoupling:
                    "wall_force_iterations": float(sim.walls.iterations)}
         metrics.update(profile_metrics(self.ctx, self.centres, times, means))   # against the case's [reference.profile]
         metrics["density_deviation"] = metrics["density_flatness"]             # the Triple-Decker cases' name for it
+        if beyond.any():     # the fluid beyond the constraint layer (a Maxwell buffer's own slabs move slowly)
+            metrics["density_flatness_beyond_layer"] = float(np.max(np.abs(np.array(near)[:, beyond])))
+        metrics.update(mode_metrics)
         return metrics
 
 
