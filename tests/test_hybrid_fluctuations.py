@@ -39,6 +39,12 @@ def test_maxwell_buffer_intrudes_in_its_layer_and_next_to_it_only(tmp_path):
         assert by_gap[gap]["rms_k1"] < 0.05 and by_gap[gap]["rms_k2"] < 0.05
     assert (tmp_path / "fluctuations.png").stat().st_size > 1000
     assert "maxwell_buffer" in (tmp_path / "fluctuations.md").read_text()
+    spec = importlib.util.spec_from_file_location("hybrid_tables", SCRIPT.parent / "hybrid_tables.py")
+    tables = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tables)
+    row = tables.load(tmp_path / "maxwell_buffer")       # the closing-note tables from the run's summary.json
+    assert (row["method"], row["gap"], row["mass"]) == ("maxwell_buffer", 1.0, 0.0)
+    assert 0.0 < row["share"] < 1.0 and "| maxwell_buffer | 1 | 1 |" in tables.tables([row])
 
 
 def test_rms_table_gaps_and_window():

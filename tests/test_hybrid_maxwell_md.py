@@ -80,8 +80,10 @@ def test_hybrid_couette_md_reduced_maxwell_buffer(tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 def test_hybrid_couette_md_maxwell_buffer_two_ranks(tmp_path):
-    """Full size on 1 and 2 MD ranks (split along x): the steady cell means (last quarter) agree within
-    4 combined standard errors per cell, and both keep the density flat to the case's 5 %."""
+    """Full size on 1 and 2 MD ranks (split along x, seed 1): the steady cell means (last quarter)
+    agree within 4 combined standard errors per cell (measured 0.4-2.3; two 1-rank seeds differ by up
+    to 3.9 of these errors: the realisation's slow part), and both keep the density flat to the
+    case's 5 % (measured 0.033 and 0.048)."""
     means = {}
     for ranks in (1, 2):
         out = tmp_path / f"r{ranks}"
