@@ -64,6 +64,13 @@ def test_rms_table_gaps_and_window():
 
 
 def test_mode_parameters_refused():
+    """Bad values at construction; at `couplet check`, lags too long for the run's samples (name the key)."""
+    from couplet.interface.errors import ConfigError
+    from couplet.run.case import load_case
+
+    with pytest.raises(ConfigError, match="modes_lag = 10: 200 sample lags"):
+        load_case("hybrid-couette-md-fdm", ["run.t_end=57.6", "coupling.modes_every=10"])
+    load_case("hybrid-couette-md-fdm", ["run.t_end=57.6", "coupling.modes_every=10", "coupling.modes_lag=2.0"])
     for kw, key in (({"modes_every": -1}, "modes_every"), ({"modes": (0,)}, "modes"), ({"modes_lag": 0.0}, "modes_lag")):
         with pytest.raises(ValueError, match=key):
             CouplingParams(**kw)

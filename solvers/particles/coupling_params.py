@@ -136,4 +136,12 @@ def check_schedule(c, dt: float, dt_comm: float | None, t_end: float, file="case
         raise ConfigError(f"{file}: domains.{domain}.params.coupling.eps = {c.eps:g}: the relaxation time dt/eps ="
                           f" {dt / c.eps:g} is longer than run.dt_comm = {dt_comm:g}: the layer would never"
                           f" reach its target velocity within an interval; use eps >= {1.0 / n_t:.3g}")
+    if c.modes_every > 0:      # the slab modes' ACFs need lags shorter than a tenth of the samples
+        samples = round(windows) * n_t // c.modes_every
+        lag = round(c.modes_lag / (c.modes_every * dt))
+        if lag >= samples // BLOCKS:
+            raise ConfigError(f"{file}: domains.{domain}.params.coupling.modes_lag = {c.modes_lag:g}: {lag} sample lags"
+                              f" need more than {BLOCKS} x {lag} samples, and run.t_end = {t_end:g} gives {samples}"
+                              f" (every {c.modes_every} steps); use modes_lag < "
+                              f"{(samples // BLOCKS) * c.modes_every * dt:g} or a longer run")
     return n_t
