@@ -1,7 +1,7 @@
 """Fluctuations in the examined region of a hybrid DPD + FDM run, against a periodic DPD run.
 
     python scripts/hybrid_fluctuations.py --out DIR [--t-end 1440] [--box 6] [--every 5] [--lag 8]
-                                          [--methods relaxation,maxwell_buffer,flux,least_constraint] [--set KEY=VALUE ...] [--reuse]
+                                          [--methods relaxation,maxwell_buffer,flux,least_constraint] [--set KEY=VALUE ...] [--truncation] [--reuse]
 
 For each constraint method, `couplet run hybrid-couette-dpd-fdm` with the opt-in slab modes
 (coupling.modes_every: the transverse ACF C(t) of delta v_x at k = (0, 0, 2 pi n / L_z), n = 1, 2,
@@ -9,7 +9,9 @@ in every 1-wide cell of the DPD region, through particles/slab_modes.py), and on
 of the same fluid and cross-section sampled in the same 1-wide slabs (the reference: a slab mode's
 ACF is not exp(-nu k^2 t) alone, the slab's finite width adds k_y parts). Per method, cell and wave
 vector: the RMS of C_hybrid(t) - C_ref(t) over two decay times (the lags until C_ref < e^-2), against the gap between the cell's
-top and the constraint layer (negative: the cell is the layer). Its noise floor is the RMS of the
+top and the constraint layer (negative: the cell is the layer). With --truncation also the truncated
+region alone (no constraint, no continuum, at rest: `truncation_only`), which separates the
+truncation's share of the deviation from the constraint's. Its noise floor is the RMS of the
 two block errors. The cell at the frozen bottom wall deviates too (its no-slip intrudes as a
 constraint does): it is marked, not a gap result. Writes DIR/fluctuations.json, DIR/fluctuations.md (the table), DIR/fluctuations.png.
 """
@@ -62,6 +64,39 @@ def reference(sets: list[str], height: float, t_run: float, every: int, lag: flo
     acf = np.array([sl["T2_acf"] for sl in rep["slabs"]])            # [slab, k, lag]
     err = np.array([sl["T2_err"] for sl in rep["slabs"]])
     return {"t": rep["slabs"][0]["t"], "acf": acf.mean(0), "err": np.sqrt((err ** 2).mean(0) / len(acf)), "k": rep["k"]}
+
+
+def truncation_only(sets: list[str], t_run: float, every: int, lag: float, seed: int = 1) -> dict:
+    """The case's DPD region, wall and truncation line (specular reflection, F_w from the measured g(r),
+    the adaptive slab force iterated over coupling.t_equil as in the hybrid) with no constraint and no
+    continuum, at rest: the truncation's own share of the deviation (the layer's particles keep their
+    own dynamics; only the fluid beyond the line is missing). The same cells and ACFs as a hybrid run."""
+    from couplet.solvers.dpd import measure
+    from couplet.solvers.dpd.hybrid import make_truncation
+    from couplet.solvers.dpd.simulation import DPDSimulation
+
+    P = load_case(CASE, sets).domains["dpd"].params
+    lines, _ = make_truncation(P, seed)
+    sim = DPDSimulation(P, None, seed=seed, truncation=lines)
+    sim.stress_profiles = False
+    n_eq = int(round(P.coupling.t_equil / P.dt))
+    m = measure.Measurements(sim, n_eq + 1, n_eq)
+    for _ in range(n_eq):
+        sim.step()
+        m.after_step()
+    y_lo, y_hi = sim.walls.y_lo, sim.walls.y_hi
+    nb = max(1, int(round((y_hi - y_lo) / P.coupling.bin)))
+    sampler = SlabModeSampler([[0.0, 0.0, 2.0 * np.pi * n / P.box[2]] for n in P.coupling.modes],
+                              np.linspace(y_lo, y_hi, nb + 1), axis=1)
+    for s in range(int(round(t_run / P.dt))):
+        sim.step()
+        if (s + 1) % every == 0:
+            p = sim.system.p
+            fluid = p.type[: p.n_local] < sim.n_fluid
+            sampler.sample(p.x[: p.n_local][fluid], p.v[: p.n_local][fluid], P.mass)
+    rep = analyse_slabs(sampler, every * P.dt, lag)
+    return {"edges": np.array([sl["edges"] for sl in rep["slabs"]]) - y_lo, "t": rep["slabs"][0]["t"],
+            "acf": np.array([sl["T2_acf"] for sl in rep["slabs"]]), "err": np.array([sl["T2_err"] for sl in rep["slabs"]])}
 
 
 def read_hybrid(path: Path, y_lo: float) -> dict:
@@ -165,6 +200,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--set", action="append", default=[], dest="sets", metavar="KEY=VALUE",
                     help="a further case override (e.g. a shorter region: box, the FDM's y0 and L)")
+    ap.add_argument("--truncation", action="store_true",
+                    help="also the truncated region with no constraint and no continuum, at rest (truncation_only)")
     ap.add_argument("--reuse", action="store_true", help="take a method's slab_modes.h5 already under --out")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
@@ -174,6 +211,10 @@ def main(argv=None) -> dict:
     layer_bottom = region - P.coupling.layer
     ref = reference(sets, region, a.t_end, a.every, a.lag)
     results, hybrids = {}, {}
+    if a.truncation:
+        hybrids["truncation_only"] = truncation_only(sets, a.t_end, a.every, a.lag)
+        results["truncation_only"] = rms_table(hybrids["truncation_only"], ref, layer_bottom,
+                                               P.coupling.bottom == "wall")
     for method in a.methods.split(","):
         path = a.out / method / "dpd" / "slab_modes.h5"
         if not (a.reuse and path.exists()):
