@@ -28,10 +28,19 @@ def test_maxwell_buffer_intrudes_in_its_layer_and_next_to_it_only(tmp_path):
     (RMS over two decay times > 0.2 for both k: the reset every step decorrelates the layer; measured
     0.355 / 0.286), in the cell next to it still off (k1 > 0.05; measured 0.084, noise floor 0.020),
     and from a gap of 1 on within 0.05 for both k (measured <= 0.020, floors 0.011-0.024: about two
-    noise floors). The cell at the frozen wall is the wall's intrusion, not a gap result (skipped)."""
+    noise floors). The cell at the frozen wall is the wall's intrusion, not a gap result (skipped).
+    The two sources: the truncation alone (no constraint, at rest) deviates far less, so the buffer's
+    deviation is its own: layer and next cell k1 below half the buffer's (measured 0.092 / 0.023
+    against 0.355 / 0.084), gaps 1 and 2 within 0.05 (0.027 at most)."""
     mod = _script()
-    res = mod.main(["--out", str(tmp_path), "--methods", "maxwell_buffer", *REDUCED])["maxwell_buffer"]
+    out = mod.main(["--out", str(tmp_path), "--methods", "maxwell_buffer", "--truncation", *REDUCED])
+    res = out["maxwell_buffer"]
     by_gap = {r["gap"]: r for r in res if not r["wall"]}
+    alone = {r["gap"]: r for r in out["truncation_only"] if not r["wall"]}
+    for gap in (-1.0, 0.0):
+        assert alone[gap]["rms_k1"] < 0.5 * by_gap[gap]["rms_k1"]
+    for gap in (1.0, 2.0):
+        assert alone[gap]["rms_k1"] < 0.05 and alone[gap]["rms_k2"] < 0.05
     layer = by_gap[-1.0]
     assert layer["rms_k1"] > 0.2 and layer["rms_k2"] > 0.2
     assert by_gap[0.0]["rms_k1"] > 0.05
