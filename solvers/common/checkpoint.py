@@ -14,7 +14,8 @@ files form a consistent cut. After the checkpoint at run.stop_at, write raises S
 closes the interfaces and the domain reports `stopped_at` instead of metrics. A job with
 run.restart calls `ctx.checkpoints.load()` before its first exchange: it restores the interfaces
 and returns (t, arrays, scalars), or None without restart; the solver continues from there.
-Solvers covered: fdm (heat1d). Others have no coupled checkpoint yet.
+Solvers covered: fdm (heat1d; channel with bottom = "particles") and the hybrid DPD program.
+Others have no coupled checkpoint yet.
 """
 from __future__ import annotations
 
@@ -112,9 +113,19 @@ def check_run_features(case) -> None:
         for name, dom in case.domains.items():
             own = not dom.solver.endswith(".py") and "." not in dom.solver
             heat1d = dom.solver == "fdm" and getattr(dom.params, "problem", None) == "heat1d"
-            if own and not heat1d:
+            hybrid = key != "dt_comm_tol" and _hybrid_pair(dom)
+            if own and not (heat1d or hybrid):
                 raise ConfigError(f"{case.file}: run.{key}: domain {name!r} ({dom.solver}) has no {what};"
-                                  f" supported: the fdm solver's heat1d problem")
+                                  f" supported: the fdm solver's heat1d problem"
+                                  + ("" if key == "dt_comm_tol" else ", the hybrid DPD program and its fdm channel"))
+
+
+def _hybrid_pair(dom) -> bool:
+    """A hybrid DPD domain, or an fdm channel taking particle data: both checkpoint their coupled state."""
+    p = dom.params
+    if dom.solver == "dpd":
+        return getattr(getattr(p, "coupling", None), "hybrid", False)
+    return dom.solver == "fdm" and getattr(getattr(p, "channel", None), "bottom", None) == "particles"
 
 
 def describe(path: Path) -> dict:

@@ -218,7 +218,8 @@ class DPDSimulation:
         return self.system.gather("x", "v", "f", "type")
 
     def _restore(self, path) -> None:
-        arrays, scalars = load_checkpoint(path)
+        """From a checkpoint file, or an (arrays, scalars) pair already read (a coupled checkpoint)."""
+        arrays, scalars = path if isinstance(path, tuple) else load_checkpoint(path)
         if scalars.get("seed") != self.seed:
             raise ConfigError(f"domains.dpd.params.restart: {path} was written with run.seed = {scalars.get('seed')},"
                               f" this run has {self.seed}")

@@ -18,6 +18,9 @@ fraction of the velocity scale: |u_top| or the steady peak), mean_error_t<time>,
 (each also split into _particles and _continuum), flux (the steady window's volume flux per unit
 width: particle cells by the midpoint rule, the grid by the trapezoidal rule) against
 u_top H / 2 + f H^3 / (12 nu) as flux_error, and profiles.png.
+
+Coupled restart (run.checkpoint_every, solvers/common/checkpoint.py): after an interval's exchange,
+the grid, the interval means so far and the latest particle boundary value.
 """
 from __future__ import annotations
 
@@ -66,13 +69,19 @@ def run_particle_channel(ctx) -> dict:
         for uni in ctx.unifaces.values():
             uni.commit(t)
 
-    u = np.zeros(c.ny + 1)
-    u[-1] = c.u_top
-    exchange(0.0, u)
-    ctx.started()
+    resumed = ctx.checkpoints.load()        # run.restart: interfaces restored, continue at its time
     cells_y, cell_means, grid_means = None, [], []
-    ub_prev = None
-    for k in range(windows):
+    ub_prev, start = None, 0
+    if resumed is None:
+        u = np.zeros(c.ny + 1)
+        u[-1] = c.u_top
+        exchange(0.0, u)
+    else:
+        t, arrays, scalars = resumed
+        u, cell_means, grid_means = arrays["u"], list(arrays["cell_means"]), list(arrays["grid_means"])
+        ub_prev, start = scalars["ub_prev"], int(round(t / dt_comm))
+    ctx.started()
+    for k in range(start, windows):
         t = k * dt_comm
         ub = float(uni_p.fetch(name_p, np.array([[c.y0]]), t, cfg_p.spatial, cfg_p.temporal)[0, 0])
         # the mean over [t - dt_comm, t] stands at t - dt_comm / 2; "linear" extrapolates from the one before
@@ -88,6 +97,10 @@ def run_particle_channel(ctx) -> dict:
         grid_means.append(acc / per)
         exchange((k + 1) * dt_comm, u)
         ctx.progress((k + 1) * dt_comm, (k + 1) * per)
+        if ctx.checkpoints.due((k + 1) * dt_comm):      # every interface committed the time
+            cm = np.array(cell_means) if cell_means else np.zeros((0, 0))
+            ctx.checkpoints.write((k + 1) * dt_comm, {"u": u, "cell_means": cm, "grid_means": np.array(grid_means)},
+                                  {"ub_prev": ub_prev})
     # the last interval's particle means (stamped t_end)
     cells_y = uni_p.fetch_points(name_p, t_end)[:, 0]
     cell_means.append(uni_p.fetch_values(name_p, t_end)[:, 0].copy())

@@ -158,15 +158,18 @@ class ParticleCoupling:
         for side, (now, rate) in zip(self.sides, self._targets):
             side.constraint.set_target(*(now + rate * (j + 1) * self.dt))
 
-    def run_intervals(self, windows: int, n_t: int, dt_comm: float, step, after_interval=None) -> float:
+    def run_intervals(self, windows: int, n_t: int, dt_comm: float, step, after_interval=None,
+                      start: int = 0, after_push=None) -> float:
         """The coupled time: the snapshot pushed at t = 0, then per interval the fetch, n_t steps
         (`step()` advances the solver one step with its own per-step work) each sampled, the push.
-        Returns the loop's wall time."""
+        `start`: the first interval (a restart continues there; no snapshot); `after_push(t)`: after
+        each interval's push (a coupled checkpoint). Returns the loop's wall time."""
         self.constraint_s[0] = 0.0
-        self.sample()
-        self.push(0.0)
+        if start == 0:
+            self.sample()
+            self.push(0.0)
         self.coupling_s, t_loop = 0.0, time.perf_counter()
-        for k in range(windows):
+        for k in range(start, windows):
             self.fetch(k * dt_comm)
             for j in range(n_t):
                 self.set_targets(j)
@@ -176,6 +179,8 @@ class ParticleCoupling:
                 after_interval()
             self.push((k + 1) * dt_comm)
             self.ctx.progress((k + 1) * dt_comm, (k + 1) * n_t)
+            if after_push is not None:
+                after_push((k + 1) * dt_comm)
         return time.perf_counter() - t_loop
 
     def finish(self, lines, width: float, n_before: int, n_after: int, setup_s: float, loop_s: float,
