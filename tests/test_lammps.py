@@ -175,3 +175,32 @@ def test_lammps_agrees_with_couplets_dpd_reduced(tmp_path):
     ua, ub = ha["u"][last], hb["u"][last]
     sem = np.sqrt(ua.var(axis=0, ddof=1) / len(ua) + ub.var(axis=0, ddof=1) / len(ub))
     assert np.all(np.abs(ua.mean(axis=0) - ub.mean(axis=0)) < 4 * sem + 1e-3)
+
+
+@needs_lammps
+def test_an_error_in_the_callback_ends_the_run_and_is_raised():
+    """ctypes prints and drops an exception raised in a LAMMPS callback; the program keeps it, ends
+    the run and raises it when `run` returns; the steps before it are counted exactly."""
+    from mpi4py import MPI
+
+    m = _program()
+    P = m.Params(box=(4.0, 4.0, 4.0))
+    lmp = m.start_lammps(m.import_lammps(), MPI.COMM_SELF, P, P.box, False, 7)
+    rng = np.random.default_rng(0)
+    x = rng.random((96, 3)) * [4.0, 3.0, 4.0] + [0.0, 1.0, 0.0]
+    m.add_atoms(lmp, x, rng.normal(0.0, 1.0, (96, 3)), np.full(96, m.FLUID), None)
+    h = np.linspace(0.0, 1.0, 201)
+    hy = m.Hybrid(lmp, P, m.Boundaries(P, 1.0, 4.0, h, np.zeros(201), 16.0),
+                  m.Layer(P, 4.0, lambda a: np.asarray(a, float)), 100)
+    lmp.command("fix couple all external pf/callback 1 1")
+    lmp.set_fix_external_callback("couple", hy.callback)
+    hy.advance(5)
+    assert hy.step == 5
+
+    def fail(step, xf, vf):
+        if step == 8:
+            raise ValueError("boom at step 8")
+    hy.on_step = [fail]
+    with pytest.raises(ValueError, match="boom at step 8"):
+        hy.advance(10)
+    lmp.close()

@@ -261,9 +261,9 @@ class Hybrid:
     """LAMMPS's state stepped by the fix external callback: the velocity-Verlet step around
     LAMMPS's pair forces, with the boundaries, the constraint and the sampling."""
 
-    def __init__(self, lmp, P, bounds, layer, n_total, allreduce):
+    def __init__(self, lmp, P, bounds, layer, n_total):
         self.lmp, self.P, self.bounds, self.layer = lmp, P, bounds, layer
-        self.n_total, self.allreduce = n_total, allreduce
+        self.n_total = n_total
         self.step = 0                 # completed steps
         self.open = False             # a step is drifted and waits for its forces
         self.targets = (np.zeros(2), np.zeros(2), 0)   # (u at t_k, rate, first step of the interval)
@@ -317,30 +317,30 @@ class Hybrid:
 
 def run(ctx):
     lammps = import_lammps()
-    P, rc = ctx.params, ctx.run
+    P, job = ctx.params, ctx.run
     comm = ctx.comm
     t0 = time.perf_counter()
-    n_t = round(rc.dt_comm / P.dt)
-    if n_t < BLOCKS or abs(n_t * P.dt - rc.dt_comm) > 1e-9 * rc.dt_comm:
-        raise ValueError(f"run.dt_comm = {rc.dt_comm:g} must be a whole number (>= {BLOCKS}) of steps dt = {P.dt:g}")
+    n_t = round(job.dt_comm / P.dt)
+    if n_t < BLOCKS or abs(n_t * P.dt - job.dt_comm) > 1e-9 * job.dt_comm:
+        raise ValueError(f"run.dt_comm = {job.dt_comm:g} must be a whole number (>= {BLOCKS}) of steps dt = {P.dt:g}")
     if P.constraint == "relaxation" and 1.0 / P.eps > n_t:
         raise ValueError(f"eps = {P.eps:g}: the relaxation time dt / eps is longer than run.dt_comm")
-    windows = round(rc.t_end / rc.dt_comm)
+    windows = round(job.t_end / job.dt_comm)
     n_eq = int(round(P.t_equil / P.dt))
 
     def allreduce(a):
         a = np.asarray(a, float)
         return a if comm.size == 1 else comm.allreduce(a)
 
-    r, g = measured_rdf(lammps, comm, P, rc.seed)
+    r, g = measured_rdf(lammps, comm, P, job.seed)
     h = np.linspace(0.0, P.rc, 201)
     box = np.asarray(P.box, float)
     y_lo, y_hi = P.wall_thickness, box[1]
     area = box[0] * box[2]
     bounds = Boundaries(P, y_lo, y_hi, h, boundary_force_table(h, r, g, P), area)
     layer = Layer(P, y_hi, allreduce)
-    lmp = start_lammps(lammps, comm, P, box, False, rc.seed)
-    rng = np.random.default_rng([rc.seed, 0xD0D])
+    lmp = start_lammps(lammps, comm, P, box, False, job.seed)
+    rng = np.random.default_rng([job.seed, 0xD0D])
     n = int(round(P.rho * area * (y_hi - y_lo)))
     x = rng.random((n, 3)) * [box[0], y_hi - y_lo, box[2]] + [0.0, y_lo, 0.0]
     v = rng.normal(0.0, math.sqrt(P.kT), (n, 3))
@@ -349,7 +349,7 @@ def run(ctx):
     add_atoms(lmp, np.concatenate([x, xw]), np.concatenate([v - v.mean(axis=0), np.zeros((nw, 3))]),
               np.r_[np.full(n, FLUID), np.full(nw, FROZEN)], comm)
     lmp.command("fix couple all external pf/callback 1 1")
-    hy = Hybrid(lmp, P, bounds, layer, n_eq + windows * n_t, allreduce)
+    hy = Hybrid(lmp, P, bounds, layer, n_eq + windows * n_t)
     lmp.set_fix_external_callback("couple", hy.callback)
 
     # the coupled time's geometry: cells of the pushed means, the layer's edges (case coordinates)
@@ -431,13 +431,13 @@ def run(ctx):
     t_loop = time.perf_counter()
     for k in range(windows):
         tc = time.perf_counter()
-        fetch(k * rc.dt_comm)
+        fetch(k * job.dt_comm)
         coupling_s += time.perf_counter() - tc
         hy.advance(n_t)
         tc = time.perf_counter()
-        push((k + 1) * rc.dt_comm)
+        push((k + 1) * job.dt_comm)
         coupling_s += time.perf_counter() - tc
-        ctx.progress((k + 1) * rc.dt_comm, (k + 1) * n_t)
+        ctx.progress((k + 1) * job.dt_comm, (k + 1) * n_t)
     loop_s = time.perf_counter() - t_loop
     n_after = lmp.get_natoms()
     counts = allreduce(bounds.counts)
