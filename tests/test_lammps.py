@@ -163,18 +163,22 @@ def test_lammps_hybrid_couette_short(tmp_path):
 def test_lammps_agrees_with_couplets_dpd_reduced(tmp_path):
     """The reduced case (H = 13, t nu/H^2 = 1, relaxation eps 0.1) by LAMMPS and by couplet's DPD: each
     meets the reduced tolerances of test_hybrid (10 % of U, steady 5 %), and their steady cell means
-    (the last quarter) agree within 4 standard errors of the difference in every cell."""
+    (the last quarter of the intervals, standard errors from 6 blocks: neighbouring intervals are
+    correlated) differ by less than 4 standard errors of the difference in every cell (measured
+    with seeds 1-4: at most 1.6)."""
     a = _run(tmp_path / "lammps", str(CASE), *REDUCED, "run.t_end=583.2",
              "domains.lammps.params.box=[6.0, 6.0, 6.0]")
     b = _run(tmp_path / "dpd", "hybrid-couette-dpd-fdm", *REDUCED, "run.t_end=583.2",
              "domains.dpd.params.box=[6.0, 6.0, 6.0]")
     for s in (a, b):
         assert s["metrics"]["max_mean_error"] < 0.10 and s["metrics"]["mean_error_steady"] < 0.05
-    ha, hb = np.load(tmp_path / "lammps" / "lammps" / "history.npz"), np.load(tmp_path / "dpd" / "dpd" / "history.npz")
-    last = slice(len(ha["t"]) - len(ha["t"]) // 4, None)
-    ua, ub = ha["u"][last], hb["u"][last]
-    sem = np.sqrt(ua.var(axis=0, ddof=1) / len(ua) + ub.var(axis=0, ddof=1) / len(ub))
-    assert np.all(np.abs(ua.mean(axis=0) - ub.mean(axis=0)) < 4 * sem + 1e-3)
+    means, sems = [], []
+    for h in (np.load(tmp_path / "lammps" / "lammps" / "history.npz"), np.load(tmp_path / "dpd" / "dpd" / "history.npz")):
+        u = h["u"][len(h["t"]) - (len(h["t"]) - 1) // 4:]
+        blocks = u[: len(u) // 6 * 6].reshape(6, len(u) // 6, -1).mean(axis=1)
+        means.append(u.mean(axis=0))
+        sems.append(blocks.std(axis=0, ddof=1) / np.sqrt(6))
+    assert np.all(np.abs(means[0] - means[1]) < 4 * np.hypot(*sems))
 
 
 @needs_lammps
