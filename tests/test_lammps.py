@@ -161,24 +161,22 @@ def test_lammps_hybrid_couette_short(tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 def test_lammps_agrees_with_couplets_dpd_reduced(tmp_path):
-    """The reduced case (H = 13, t nu/H^2 = 1, relaxation eps 0.1) by LAMMPS and by couplet's DPD: each
-    meets the reduced tolerances of test_hybrid (10 % of U, steady 5 %), and their steady cell means
-    (the last quarter of the intervals, standard errors from 6 blocks: neighbouring intervals are
-    correlated) differ by less than 4 standard errors of the difference in every cell (measured
-    with seeds 1-4: at most 1.6)."""
+    """The reduced case (H = 13, t nu/H^2 = 1, relaxation eps 0.1) by LAMMPS and by couplet's DPD, seed 1:
+    each meets the reduced tolerances of test_hybrid (10 % of U, steady 5 %), and their steady cell
+    means (the last quarter of the intervals) differ by less than 6 % of U in every cell. One
+    realisation's slowest fluctuation moves a whole steady profile by up to 5 % of U: measured with
+    seeds 1-4, max |difference| / U = 0.022, 0.011, 0.048, 0.040; averaged over the four seeds the
+    profiles differ by at most 0.011 (0.9 standard errors of the seed-to-seed spread)."""
     a = _run(tmp_path / "lammps", str(CASE), *REDUCED, "run.t_end=583.2",
              "domains.lammps.params.box=[6.0, 6.0, 6.0]")
     b = _run(tmp_path / "dpd", "hybrid-couette-dpd-fdm", *REDUCED, "run.t_end=583.2",
              "domains.dpd.params.box=[6.0, 6.0, 6.0]")
     for s in (a, b):
         assert s["metrics"]["max_mean_error"] < 0.10 and s["metrics"]["mean_error_steady"] < 0.05
-    means, sems = [], []
+    steady = []
     for h in (np.load(tmp_path / "lammps" / "lammps" / "history.npz"), np.load(tmp_path / "dpd" / "dpd" / "history.npz")):
-        u = h["u"][len(h["t"]) - (len(h["t"]) - 1) // 4:]
-        blocks = u[: len(u) // 6 * 6].reshape(6, len(u) // 6, -1).mean(axis=1)
-        means.append(u.mean(axis=0))
-        sems.append(blocks.std(axis=0, ddof=1) / np.sqrt(6))
-    assert np.all(np.abs(means[0] - means[1]) < 4 * np.hypot(*sems))
+        steady.append(h["u"][len(h["t"]) - (len(h["t"]) - 1) // 4:].mean(axis=0))
+    assert np.max(np.abs(steady[0] - steady[1])) / 2.0 < 0.06       # U = 2
 
 
 @needs_lammps
