@@ -269,15 +269,18 @@ class Hybrid:
         self.targets = (np.zeros(2), np.zeros(2), 0)   # (u at t_k, rate, first step of the interval)
         self.on_step = []             # callables(step, x, v) after each completed step (fluid rows)
         self.error = None
+        self.callback_s = 0.0         # time in the callback: the program's numpy work per step
 
     def callback(self, caller, ntimestep, nlocal, tag, x, fext):
         if self.error is not None:
             return
+        t0 = time.perf_counter()
         try:
             self._advance(nlocal, x)
         except Exception as exc:      # ctypes would print and drop it: keep it, end the run, re-raise after
             self.error = exc
             self.lmp.force_timeout()
+        self.callback_s += time.perf_counter() - t0
 
     def _advance(self, nlocal, x):
         lmp, P = self.lmp, self.P
@@ -427,6 +430,7 @@ def run(ctx):
     n_before = lmp.get_natoms()
     hy.on_step = [sample]
     setup_s = time.perf_counter() - t0
+    hy.callback_s = 0.0
     ctx.started()
     t_loop = time.perf_counter()
     for k in range(windows):
@@ -454,6 +458,7 @@ def run(ctx):
             "mass_mismatch": float(n_before - n_after), "n_particles": float(n_after),
             "truncation_crossings": float(crossed), "wall_force_iterations": float(bounds.iterations),
             "setup_s": setup_s, "loop_s": loop_s, "coupling_s": coupling_s, "coupling_share": coupling_s / loop_s,
+            "callback_share": hy.callback_s / loop_s,       # the numpy step, boundaries and constraint
             "particle_steps_per_s": steps * n_after / loop_s}
 
 
