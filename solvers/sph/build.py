@@ -26,6 +26,7 @@ class Setup:
     walls: list           # WallGroup per group (group index = type - 1)
     wall_names: list      # "bottom", "top", "cylinder"
     constraint: object = None   # hybrid.LayerConstraint of a coupled sub-domain (None: single)
+    ebc: object = None          # truncated.EbcBuffer of a truncated domain (params.ebc_width > 0)
 
 
 def _spacings(problem: Problem, params: Params, walls_lo, walls_hi, region_lo, region_hi):
@@ -146,9 +147,15 @@ def build(problem: Problem, params: Params, comm=None, seed: int = 1, timeout: f
         ledger = MassLedger(region, sp, mass, problem.rho0, len(x_all))
         constraint = LayerConstraint(region, links, where, ledger, rc, dim, problem.kT, params.pressure_correction,
                                      params.push_band)
+    ebc = None
+    if params.ebc_width:
+        from .truncated import EbcBuffer
+
+        ebc = EbcBuffer.make(problem, params, x_all, np.arange(len(x_all)), rc, mass, seed,
+                             getattr(comm, "rank", 0) if comm is not None else 0)
     system = SphSystem(comm, e_hi - e_lo, periodic, fluid, step, seed, origin=e_lo, timeout=timeout,
-                       constraint=constraint)
+                       constraint=constraint or ebc)
     system.add(x_all, v_all, np.arange(len(x_all)), t_all)
     if constraint is not None:
         constraint.ledger.open(system)
-    return Setup(system, region, sp, rc, mass, step, n_fluid, len(x_all), walls, names, constraint)
+    return Setup(system, region, sp, rc, mass, step, n_fluid, len(x_all), walls, names, constraint, ebc)

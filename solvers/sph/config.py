@@ -112,6 +112,13 @@ class Params:
     modes_k: tuple[tuple[int, int, int], ...] = ((1, 0, 0), (2, 0, 0))   # k = 2 pi (n_x/L_x, n_y/L_y, n_z/L_z)
     modes_max_lag: float = 30.0         # longest lag of the ACFs (time units)
     modes_blocks: int = 10              # blocks of time origins for the errors
+    # truncated domain (truncated.py): the slab y in [box_y - ebc_width, box_y) is an equilibrium buffer (0: none)
+    ebc_width: float = 0.0
+    ebc_density: Literal["gaussian", "mean"] = "gaussian"   # the buffer's density: drawn, or the fluid's mean
+    # zone measurements (zones.py; kind = "periodic", dim = 3, kT > 0): zones y in [g, box_y - ebc_width - g)
+    zone_every: int = 0                 # steps between samples (0: off); also uses modes_k, _max_lag, _blocks
+    zone_gaps: tuple[float, ...] = (0.0,)
+    zone_reference: str | None = None   # zones.h5 of a periodic run (path beside the case): the metrics compare
 
     def __post_init__(self):
         sp = self.spacing if isinstance(self.spacing, tuple) else (self.spacing,)
@@ -145,6 +152,27 @@ class Params:
         require(not self.modes_every or (pr.kind == "periodic" and pr.dim == 3 and pr.kT > 0 and not self.region),
                 "modes_every", "Fourier modes are sampled in a fully periodic 3D SDPD box (problem.kind = 'periodic',"
                 f" dim = 3, kT > 0, no region); got kind = {pr.kind!r}, dim = {pr.dim}, kT = {pr.kT:g}")
+
+        thermal_box = pr.kind == "periodic" and pr.dim == 3 and pr.kT > 0 and not self.region
+        require(self.ebc_width >= 0 and (not self.ebc_width or thermal_box), "ebc_width",
+                "an equilibrium buffer needs a fully periodic 3D SDPD box (problem.kind = 'periodic', dim = 3,"
+                f" kT > 0, no region) and a width >= 0; got {self.ebc_width:g}, kind = {pr.kind!r}, dim = {pr.dim},"
+                f" kT = {pr.kT:g}")
+        if self.ebc_width:
+            require(self.ebc_width < pr.box[1], "ebc_width", f"must be below box[1] = {pr.box[1]:g}, got {self.ebc_width:g}")
+            require(not self.modes_every, "modes_every", "the box's Fourier modes are meaningless with an"
+                    " equilibrium buffer (ebc_width > 0): measure the zones (zone_every) instead")
+            require(self.restart is None and self.checkpoint_every is None, "restart",
+                    "checkpoints do not keep the equilibrium buffer's state: no checkpoint_every or restart with ebc_width")
+        require(self.zone_every >= 0 and (not self.zone_every or thermal_box), "zone_every",
+                "zones are measured in a fully periodic 3D SDPD box (problem.kind = 'periodic', dim = 3, kT > 0,"
+                f" no region), every >= 0 steps; got {self.zone_every}, kind = {pr.kind!r}, dim = {pr.dim},"
+                f" kT = {pr.kT:g}")
+        gaps = list(self.zone_gaps)
+        fluid_y = pr.box[1] - self.ebc_width
+        require(len(gaps) >= 1 and all(g >= 0 for g in gaps) and all(b > a for a, b in zip(gaps, gaps[1:]))
+                and 2 * gaps[-1] < fluid_y, "zone_gaps", "must be increasing values >= 0 with 2 max(gaps) below the"
+                f" fluid's thickness box[1] - ebc_width = {fluid_y:g}, got {gaps}")
 
     def spacings(self, dim: int) -> tuple[float, ...]:
         sp = self.spacing if isinstance(self.spacing, tuple) else (self.spacing,) * dim

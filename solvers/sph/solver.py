@@ -163,6 +163,12 @@ class Recorder:
             from .modes import SphModes
 
             self.modes = SphModes(ctx.params, self.sys, int(round(ctx.run.t_equil / dt)))
+        self.zones = None            # zone measurements of a truncated (or periodic) SDPD fluid (zones.py)
+        if ctx.params.zone_every:
+            from .zones import SphZones
+
+            self.zones = SphZones(ctx.params, self.sys, int(round(ctx.run.t_equil / dt)),
+                                  problem.box[1] - ctx.params.ebc_width, setup.rc)
 
     # ------------------------------------------------------------------ sampling
     def _rows(self):
@@ -210,6 +216,8 @@ class Recorder:
             self.series.append((s.t, fx, fy))
         if self.modes is not None:
             self.modes.sample(n)
+        if self.zones is not None:
+            self.zones.sample(n)
         if self.snap_every and n > 0 and (n % self.snap_every == 0 or n == self.total):
             self.snapshots.append(output.gather_snapshot(s, n))
 
@@ -256,6 +264,10 @@ class Recorder:
                 metrics["drag_rel_error"] = abs(float(late.mean()) / pr.drag_reference - 1.0)
         if self.modes is not None:
             metrics.update(self.modes.finish(ctx.out, ctx.rank))
+        if self.zones is not None:
+            metrics.update(self.zones.finish(ctx.out, ctx.rank, ctx.case.dir))
+        if self.s.ebc is not None:
+            metrics.update(self.s.ebc.metrics())
         n_fluid = int(round(self._sum(len(s.fluid_rows()))[0]))
         metrics[f"n_fluid_{dom}"] = n_fluid
         if self.coupler is not None:

@@ -1,0 +1,130 @@
+"""A truncated SDPD domain: a buffer with an equilibrium boundary condition (EBC) in place of the fluid beyond.
+
+After Bian, Li, Deng & Karniadakis, Phys. Rev. E 92, 053302 (2015) (a truncated SDPD domain, its buffer
+modelled as an equilibrium boundary condition). The problem box stays periodic; the slab
+y in [Y0, L_y) with Y0 = L_y - params.ebc_width is the buffer and the fluid fills y in [0, Y0). Across
+the periodic boundary the buffer touches both fluid faces (y = Y0 from above, y = 0 from below); a
+width of at least rc keeps the two faces out of each other's kernel support, so the fluid is truncated
+along y and sees only the buffer there.
+
+The buffer particles are the initial lattice points of the slab (a regular arrangement; they never
+move) and follow `SphSystem`'s constraint protocol (mode BUFFER: no kicks):
+
+    impose        v = 0, so they do not drift
+    after_drift   v drawn from the Maxwell distribution at kT: what the pair friction and pair noise of
+                  the fluid next to them see (a thermal reservoir at rest)
+    after_density their number density drawn from a Gaussian with the mean and variance of this step's
+                  fluid summation densities ("gaussian"; the core particles, at least rc from the buffer,
+                  whose supports are complete), or that mean alone ("mean"); the equation of state then
+                  gives the buffer the pressure of the equilibrium fluid
+    normals       the inward normal of the fluid face each one is next to: the conditional conservative
+                  force (`physics.sdpd_normal_pair`): the normal part of the pressure force of a buffer
+                  particle on a fluid particle is kept only when it pushes the fluid particle back into
+                  the fluid; so the buffer supplies the pressure of the missing fluid and never pulls
+                  fluid into itself
+
+The buffer is recognised by particle id (fluid particles that wander into the slab stay fluid and are
+pushed back; `intruders` counts them).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .physics import BUFFER, FLUID
+
+
+class EbcBuffer:
+    """The EBC buffer of one SPH system (module doc); `make` builds it from the initial particles."""
+
+    def __init__(self, is_buffer, normal_of, y0: float, rc: float, mass: float, kT: float, density: str,
+                 seed: int, rank: int = 0):
+        self.is_buffer = np.asarray(is_buffer, bool)        # by particle id
+        self.normal_of = np.asarray(normal_of, float)       # (ids, 3): the inward normal of buffer ids, else 0
+        self.y0, self.rc, self.mass, self.kT, self.density = float(y0), float(rc), float(mass), float(kT), density
+        self.rng = np.random.default_rng([int(seed), 0xEB0, int(rank)])
+        self._normals = np.zeros((0, 3))
+        self.reflections = 0               # fluid particles reflected at the fluid faces (this rank)
+        self.density_stats = np.zeros(3)   # sums over steps of the core's mean d, var d, and the step count
+
+    @classmethod
+    def make(cls, problem, params, x, ids, rc: float, mass: float, seed: int, rank: int = 0) -> "EbcBuffer":
+        """x: every initial particle position (physical), ids: their ids. The lattice points with y >= Y0
+        become the buffer."""
+        width, ly = float(params.ebc_width), float(problem.box[1])
+        y0 = ly - width
+        if width < rc * (1.0 - 1e-9):
+            raise ValueError(f"ebc_width = {width:g} must be at least the kernel support rc = {rc:g} (the buffer"
+                             " must keep the two fluid faces out of each other's reach)")
+        if y0 < 3.0 * rc:
+            raise ValueError(f"ebc_width = {width:g} leaves a fluid {y0:g} thick along y; it needs at least 3 rc ="
+                             f" {3 * rc:g} (a core whose supports reach no buffer)")
+        x, ids = np.asarray(x, float), np.asarray(ids, np.int64)
+        buf = x[:, 1] >= y0
+        is_buffer = np.zeros(int(ids.max()) + 1, bool)
+        is_buffer[ids[buf]] = True
+        normal_of = np.zeros((len(is_buffer), 3))
+        upper = x[buf, 1] - y0 < 0.5 * width        # next to the face y = Y0: the fluid lies below
+        normal_of[ids[buf], 1] = np.where(upper, -1.0, 1.0)
+        return cls(is_buffer, normal_of, y0, rc, mass, problem.kT, params.ebc_density, seed, rank)
+
+    # ------------------------------------------------------------------ the constraint protocol
+    def _own_buffer_rows(self, system) -> np.ndarray:
+        n = system.p.n
+        return np.flatnonzero((system.mode[:n] == BUFFER) & (system.p.wlocal[:n] > 0.5))
+
+    def classify(self, system) -> None:
+        p, n = system.p, system.p.n
+        buf = self.is_buffer[p.id[:n]] & (p.type[:n] == 0)
+        system.mode[:n] = np.where(buf, BUFFER, FLUID)
+
+    def impose(self, system, t: float) -> None:
+        system.p.v[self._own_buffer_rows(system)] = 0.0
+
+    def after_drift(self, system) -> None:
+        """Fluid particles that crossed a fluid face are reflected specularly; the buffer gets its velocities."""
+        rows = self._own_buffer_rows(system)
+        p = system.p
+        p.v[rows, :] = 0.0
+        p.v[rows, :system.dim] = self.rng.normal(0.0, np.sqrt(self.kT / self.mass), (len(rows), system.dim))
+        fluid = system.fluid_rows(FLUID)
+        o = system.origin[1]
+        y = p.x[fluid, 1] + o
+        low, high = fluid[y < 0.0], fluid[y >= self.y0]
+        p.x[low, 1] = -(p.x[low, 1] + o) - o
+        p.x[high, 1] = 2.0 * self.y0 - (p.x[high, 1] + o) - o
+        out = np.concatenate([low, high])
+        p.v[out, 1] = -p.v[out, 1]
+        self.reflections += len(out)
+
+    def after_density(self, system) -> None:
+        """The buffer's own rows get their drawn number densities (before the ghosts get their owners')."""
+        fluid = system.fluid_rows(FLUID)
+        y = system.physical(fluid)[:, 1]
+        core = fluid[(y >= self.rc) & (y < self.y0 - self.rc)]
+        d = system.d[core]
+        cnt, s1, s2 = system.decomp.allreduce(np.array([len(d), d.sum(), (d * d).sum()]))
+        if cnt < 2:
+            raise ValueError("EBC buffer: no fluid particles in the core to take the density statistics from")
+        mean = s1 / cnt
+        var = max(s2 / cnt - mean * mean, 0.0)
+        self.density_stats += (mean, var, 1.0)
+        rows = self._own_buffer_rows(system)
+        spread = np.sqrt(var) if self.density == "gaussian" else 0.0
+        system.d[rows] = mean + spread * self.rng.standard_normal(len(rows))
+
+    def normals(self, system) -> np.ndarray:
+        p, n = system.p, system.p.n
+        if self._normals.shape[0] < p.capacity:
+            self._normals = np.zeros((p.capacity, 3))
+        out = self._normals
+        out[:n] = self.normal_of[p.id[:n]]
+        out[:n][p.type[:n] != 0] = 0.0
+        return out
+
+    def metrics(self) -> dict:
+        mean, var, steps = self.density_stats
+        out = {"ebc_reflections": float(self.reflections)}
+        if steps == 0:
+            return out
+        return {**out, "buffer_density_mean": self.mass * mean / steps,
+                "buffer_density_std": self.mass * np.sqrt(var / steps)}
