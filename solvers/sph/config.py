@@ -118,6 +118,7 @@ class Params:
     # zone measurements (zones.py; kind = "periodic", dim = 3, kT > 0): zones y in [g, box_y - ebc_width - g)
     zone_every: int = 0                 # steps between samples (0: off); also uses modes_k, _max_lag, _blocks
     zone_gaps: tuple[float, ...] = (0.0,)
+    zone_height: float | None = None    # the measured slab y in [0, zone_height) (default box[1] - ebc_width)
     zone_reference: str | None = None   # zones.h5 of a periodic run (path beside the case): the metrics compare
 
     def __post_init__(self):
@@ -170,9 +171,12 @@ class Params:
                 f" kT = {pr.kT:g}")
         gaps = list(self.zone_gaps)
         fluid_y = pr.box[1] - self.ebc_width
+        require(self.zone_height is None or 0 < self.zone_height <= fluid_y + 1e-12, "zone_height",
+                f"must lie in (0, box[1] - ebc_width = {fluid_y:g}], got {self.zone_height}")
+        fluid_y = fluid_y if self.zone_height is None else self.zone_height
         require(len(gaps) >= 1 and all(g >= 0 for g in gaps) and all(b > a for a, b in zip(gaps, gaps[1:]))
                 and 2 * gaps[-1] < fluid_y, "zone_gaps", "must be increasing values >= 0 with 2 max(gaps) below the"
-                f" fluid's thickness box[1] - ebc_width = {fluid_y:g}, got {gaps}")
+                f" measured slab's thickness (zone_height, or box[1] - ebc_width) {fluid_y:g}, got {gaps}")
 
     def spacings(self, dim: int) -> tuple[float, ...]:
         sp = self.spacing if isinstance(self.spacing, tuple) else (self.spacing,) * dim

@@ -212,30 +212,6 @@ def sdpd_pair(i, j, dx, dy, dz, r2, data, par):
     return fx, fy, fz, 0.0
 
 
-@njit(inline="always")
-def sdpd_normal_pair(i, j, dx, dy, dz, r2, data, par):
-    """`sdpd_pair` with the "normal" (conditional) pressure correction of `truncated_pressure_pair`:
-    data = (d, p, v, c, id, nrm), nrm[k] (3 columns) the inward normal of a constrained (buffer) particle
-    next to the fluid, zero for free particles; par as `sdpd_pair`. Between a free and a constrained
-    particle the normal component of the conservative force on the free one is kept only when it
-    pushes it away from the constrained layer; the rest of the pair force is `sdpd_pair`'s."""
-    d, p, v, c, ids, nrm = data
-    fx, fy, fz, _ = sdpd_pair(i, j, dx, dy, dz, r2, (d, p, v, c, ids), par)
-    gi = nrm[i, 0] != 0.0 or nrm[i, 1] != 0.0 or nrm[i, 2] != 0.0
-    gj = nrm[j, 0] != 0.0 or nrm[j, 1] != 0.0 or nrm[j, 2] != 0.0
-    if gi == gj:
-        return fx, fy, fz, 0.0
-    _, F = w_and_f(par[0], math.sqrt(r2), par[1], par[2])
-    fp = (p[i] / (d[i] * d[i]) + p[j] / (d[j] * d[j])) * F
-    k = j if gj else i
-    fn = fp * (dx * nrm[k, 0] + dy * nrm[k, 1] + dz * nrm[k, 2])   # on i along the constrained one's normal
-    if (gj and fn < 0.0) or (gi and fn > 0.0):      # free i pulled towards j, or free j (gets -f) towards i
-        fx -= fn * nrm[k, 0]
-        fy -= fn * nrm[k, 1]
-        fz -= fn * nrm[k, 2]
-    return fx, fy, fz, 0.0
-
-
 @njit(cache=True)
 def tait_pressure(d, mass, rho_ref, p0, gamma, p_back, out, n):
     """p = p0 [(rho / rho_ref)^gamma - 1] + p_back with rho = m d (one mass), for rows [0, n)."""

@@ -168,7 +168,7 @@ class Recorder:
             from .zones import SphZones
 
             self.zones = SphZones(ctx.params, self.sys, int(round(ctx.run.t_equil / dt)),
-                                  problem.box[1] - ctx.params.ebc_width, setup.rc)
+                                  ctx.params.zone_height or problem.box[1] - ctx.params.ebc_width, setup.rc)
 
     # ------------------------------------------------------------------ sampling
     def _rows(self):

@@ -42,14 +42,13 @@ from couplet.solvers.particles.rng import step_key
 from couplet.solvers.particles.system import ParticleSystem
 
 from .kernels import kind_of, norm
-from .physics import (FLUID, density_pair, force_pair, morris_carrier, sdpd_normal_pair, sdpd_pair, tait_pressure,
+from .physics import (FLUID, density_pair, force_pair, morris_carrier, sdpd_pair, tait_pressure,
                       truncated_pressure_pair, viscous_coefficients)
 
 _density_loop = make_pair_loop(density_pair, virial=False)
 _force_loop = make_pair_loop(force_pair, virial=False)
 _sdpd_loop = make_pair_loop(sdpd_pair, virial=False)
 _truncated_loop = make_pair_loop(truncated_pressure_pair, virial=False)
-_sdpd_normal_loop = make_pair_loop(sdpd_normal_pair, virial=False)
 
 
 @dataclass
@@ -253,7 +252,8 @@ class SphSystem:
                 self.engine.pair(_truncated_loop, (self.d, self.pres, p.v, nrm), par, self.acc)
             p.v[:n, 2] = 0.0
         else:
-            nrm = None if self.constraint is None else self.constraint.normals(self)
+            if self.constraint is not None and self.constraint.normals(self) is not None:
+                raise ValueError("pressure_correction = 'normal' is implemented for deterministic 2D SPH (kT = 0)")
             if self.carrier.shape[0] < p.capacity:
                 self.carrier = np.zeros(p.capacity)
             self.carrier[:n] = c
@@ -261,10 +261,7 @@ class SphSystem:
             keys = [step_key(self.seed, 3 * self.step_count + k) for k in range(3)]
             par = (self.kind, fl.rc, self.sigma, fl.eta, A, B, fl.beta_max - 1.0, noise, sqa, sqab,
                    keys[0], keys[1], keys[2], 1.0 if self.dim == 3 else 0.0)
-            if nrm is None:
-                self.engine.pair(_sdpd_loop, (self.d, self.pres, p.v, self.carrier, p.id), par, self.acc)
-            else:                    # the conditional pressure force next to a constrained layer
-                self.engine.pair(_sdpd_normal_loop, (self.d, self.pres, p.v, self.carrier, p.id, nrm), par, self.acc)
+            self.engine.pair(_sdpd_loop, (self.d, self.pres, p.v, self.carrier, p.id), par, self.acc)
         if self.dim == 2:
             p.f[:n, 2] = 0.0
 

@@ -12,19 +12,20 @@ move) and follow `SphSystem`'s constraint protocol (mode BUFFER: no kicks):
 
     impose        v = 0, so they do not drift
     after_drift   v drawn from the Maxwell distribution at kT: what the pair friction and pair noise of
-                  the fluid next to them see (a thermal reservoir at rest)
+                  the fluid next to them see (a thermal reservoir at rest). Fluid particles that crossed
+                  a face are reflected specularly (y mirrored, v_y reversed)
     after_density their number density drawn from a Gaussian with the mean and variance of this step's
                   fluid summation densities ("gaussian"; the core particles, at least rc from the buffer,
-                  whose supports are complete), or that mean alone ("mean"); the equation of state then
-                  gives the buffer the pressure of the equilibrium fluid
-    normals       the inward normal of the fluid face each one is next to: the conditional conservative
-                  force (`physics.sdpd_normal_pair`): the normal part of the pressure force of a buffer
-                  particle on a fluid particle is kept only when it pushes the fluid particle back into
-                  the fluid; so the buffer supplies the pressure of the missing fluid and never pulls
-                  fluid into itself
+                  whose supports are complete), or that mean alone ("mean")
 
-The buffer is recognised by particle id (fluid particles that wander into the slab stay fluid and are
-pushed back; `intruders` counts them).
+The pressure of the missing fluid is supplied by the buffer's conservative (pressure) pair force, the
+equation of state of those drawn densities: a force conditioned on the fluid's own density statistics
+at this step. Its pair forces on the fluid are the full SDPD ones (pressure, friction, noise). The
+reflection fixes the fluid's volume at exactly [0, Y0) (the buffer's pressure alone also keeps the fluid
+out of the lattice: without the reflection, no fluid particle was past y = Y0 at any of 6 instants over
+3000 steps of the case).
+
+The buffer is recognised by particle id.
 """
 from __future__ import annotations
 
@@ -36,13 +37,11 @@ from .physics import BUFFER, FLUID
 class EbcBuffer:
     """The EBC buffer of one SPH system (module doc); `make` builds it from the initial particles."""
 
-    def __init__(self, is_buffer, normal_of, y0: float, rc: float, mass: float, kT: float, density: str,
-                 seed: int, rank: int = 0):
+    def __init__(self, is_buffer, y0: float, rc: float, mass: float, kT: float, density: str, seed: int,
+                 rank: int = 0):
         self.is_buffer = np.asarray(is_buffer, bool)        # by particle id
-        self.normal_of = np.asarray(normal_of, float)       # (ids, 3): the inward normal of buffer ids, else 0
         self.y0, self.rc, self.mass, self.kT, self.density = float(y0), float(rc), float(mass), float(kT), density
         self.rng = np.random.default_rng([int(seed), 0xEB0, int(rank)])
-        self._normals = np.zeros((0, 3))
         self.reflections = 0               # fluid particles reflected at the fluid faces (this rank)
         self.density_stats = np.zeros(3)   # sums over steps of the core's mean d, var d, and the step count
 
@@ -62,10 +61,7 @@ class EbcBuffer:
         buf = x[:, 1] >= y0
         is_buffer = np.zeros(int(ids.max()) + 1, bool)
         is_buffer[ids[buf]] = True
-        normal_of = np.zeros((len(is_buffer), 3))
-        upper = x[buf, 1] - y0 < 0.5 * width        # next to the face y = Y0: the fluid lies below
-        normal_of[ids[buf], 1] = np.where(upper, -1.0, 1.0)
-        return cls(is_buffer, normal_of, y0, rc, mass, problem.kT, params.ebc_density, seed, rank)
+        return cls(is_buffer, y0, rc, mass, problem.kT, params.ebc_density, seed, rank)
 
     # ------------------------------------------------------------------ the constraint protocol
     def _own_buffer_rows(self, system) -> np.ndarray:
@@ -100,8 +96,8 @@ class EbcBuffer:
         """The buffer's own rows get their drawn number densities (before the ghosts get their owners')."""
         fluid = system.fluid_rows(FLUID)
         y = system.physical(fluid)[:, 1]
-        core = fluid[(y >= self.rc) & (y < self.y0 - self.rc)]
-        d = system.d[core]
+        in_core = (y >= self.rc) & (y < self.y0 - self.rc)
+        d = system.d[fluid[in_core]]
         cnt, s1, s2 = system.decomp.allreduce(np.array([len(d), d.sum(), (d * d).sum()]))
         if cnt < 2:
             raise ValueError("EBC buffer: no fluid particles in the core to take the density statistics from")
@@ -112,14 +108,9 @@ class EbcBuffer:
         spread = np.sqrt(var) if self.density == "gaussian" else 0.0
         system.d[rows] = mean + spread * self.rng.standard_normal(len(rows))
 
-    def normals(self, system) -> np.ndarray:
-        p, n = system.p, system.p.n
-        if self._normals.shape[0] < p.capacity:
-            self._normals = np.zeros((p.capacity, 3))
-        out = self._normals
-        out[:n] = self.normal_of[p.id[:n]]
-        out[:n][p.type[:n] != 0] = 0.0
-        return out
+    def normals(self, system):
+        """None: the buffer's pair forces on the fluid are the full SDPD ones (module doc)."""
+        return None
 
     def metrics(self) -> dict:
         mean, var, steps = self.density_stats

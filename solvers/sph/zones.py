@@ -4,12 +4,14 @@ zones of a truncated domain (truncated.py: Y0 = L_y - ebc_width) or the same zon
 Every `zone_every` steps after run.t_equil, over the own fluid particles (`zone_gaps` g; the library's
 `couplet.solvers.particles.zone_modes`):
 - the Fourier modes rho(k), g_L, g_T1, g_T2 of each zone (k = modes_k along x and z), for their ACFs;
-- per zone the kinetic temperature, the mean of the particles' summation mass density rho_i = m d_i
-  and its variance;
+- per zone the kinetic temperature, the density m <N>/V and its variance m^2 Var(N)/V^2 (the particle
+  count N of the zone: zero for a closed zone), the mean of the particles' summation mass densities
+  rho_i = m d_i and their variance;
 - profiles along y (bins of one lattice spacing): count, rho_i, its variance, kT;
 - every 20th sample, the equal-time spatial correlations of the whole fluid slab (zone 0):
   <d rho_i d rho_j>(r) / <d rho^2> and <v_i . v_j>(r) / <|v|^2>, pairs binned in r < 2 rc (minimum image
-  along x and z only, so the same for a truncated and a periodic run).
+  along x and z only, so the same for a truncated and a periodic run); `velocity_corr_max` is the largest
+  |<v_i . v_j>| / <|v|^2> over the bins with 1000 pairs or more (0 for a delta-correlated velocity).
 
 With `zone_reference` (the zones.h5 of a periodic run of the same fluid and zones, a file beside the case)
 the metrics compare each zone with the reference's: temperature, density and density variance (relative
@@ -67,7 +69,7 @@ class SphZones:
         nbin = max(1, int(round(y0 / params.spacings(3)[1])))
         self.bin_edges = np.linspace(0.0, y0, nbin + 1)
         self.profile = np.zeros((4, nbin))         # sums: count, rho, rho^2, m v^2 / 3
-        self.zone_sums = np.zeros((len(params.zone_gaps), 4))
+        self.zone_sums = np.zeros((len(params.zone_gaps), 3))   # count, rho_i, rho_i^2
         self.corr = np.zeros((3, CORR_BINS))
         self.corr_var = np.zeros(3)                # sums: count, drho^2, |v|^2 (over the correlation samples)
         self.samples = 0
@@ -92,10 +94,10 @@ class SphZones:
         zs = []
         for g in self.p.zone_gaps:
             sel = (y >= g) & (y < self.y0 - g)
-            zs += [np.count_nonzero(sel), rho[sel].sum(), (rho[sel] ** 2).sum(), e[sel].sum()]
+            zs += [np.count_nonzero(sel), rho[sel].sum(), (rho[sel] ** 2).sum()]
         tot = s.decomp.allreduce(np.concatenate([np.ravel(prof), zs]))
         self.profile += tot[:4 * nb].reshape(4, nb)
-        self.zone_sums += tot[4 * nb:].reshape(-1, 4)
+        self.zone_sums += tot[4 * nb:].reshape(-1, 3)
         if self.samples % CORR_EVERY == 0 and s.decomp.comm is None:     # one rank: every particle is here
             zone = inside
             dr = rho[zone] - rho[zone].mean()
@@ -109,10 +111,16 @@ class SphZones:
     def report(self) -> dict:
         p = self.p
         rep = zone_modes.analyse_zones(self.sampler, p.zone_every * self.sys.dt, p.modes_max_lag, p.modes_blocks)
-        for z, (cnt, s1, s2, se) in zip(rep["zones"], self.zone_sums):
-            z["density"] = s1 / cnt
-            z["density_var"] = s2 / cnt - (s1 / cnt) ** 2
-            z["kT_mean"] = se / cnt
+        box = p.problem.box
+        m = self.sys.fluid.mass
+        for z, series, (cnt, s1, s2) in zip(rep["zones"], self.sampler.series, self.zone_sums):
+            lo, hi = z["bounds"]
+            n = series.scalars[:, 0]
+            volume = box[0] * box[2] * (hi - lo)
+            z["density"] = m * n.mean() / volume                  # the zone's number density, times m
+            z["density_var"] = (m / volume) ** 2 * n.var()       # of the zone's particle count (0: a closed zone)
+            z["rho_i"] = s1 / cnt                                 # the particles' summation densities m d_i
+            z["rho_i_var"] = s2 / cnt - (s1 / cnt) ** 2
         c, s1, s2, se = self.profile
         with np.errstate(invalid="ignore", divide="ignore"):
             rep["profile"] = {"y": 0.5 * (self.bin_edges[1:] + self.bin_edges[:-1]), "count": c / max(self.samples, 1),
@@ -133,10 +141,13 @@ class SphZones:
             metrics[f"zone_kT_g{i}"] = z["kT"]
             metrics[f"zone_density_g{i}"] = z["density"]
             metrics[f"zone_density_var_g{i}"] = z["density_var"]
+            metrics[f"zone_rho_i_g{i}"] = z["rho_i"]
+            metrics[f"zone_rho_i_var_g{i}"] = z["rho_i_var"]
             metrics[f"zone_count_g{i}"] = z["mean_count"]
         sp = rep["spatial"]
-        if np.isfinite(sp["velocity"]).any():
-            metrics["velocity_corr_max"] = float(np.nanmax(np.abs(sp["velocity"][sp["r"] > 0.1 * self.rc])))
+        if np.isfinite(sp["velocity"]).any():     # bins with enough pairs for a mean (the first few have none)
+            full = self.corr[0] >= 1000
+            metrics["velocity_corr_max"] = float(np.max(np.abs(sp["velocity"][full]), initial=0.0))
             metrics["density_corr_range"] = correlation_range(sp["r"], sp["density"])
         ref = None
         if self.p.zone_reference:
@@ -166,6 +177,8 @@ def compare(rep: dict, ref: dict) -> dict:
         out[f"kT_rel_error_g{i}"] = abs(z["kT"] / r["kT"] - 1.0)
         out[f"density_rel_error_g{i}"] = abs(z["density"] / r["density"] - 1.0)
         out[f"density_var_rel_error_g{i}"] = abs(z["density_var"] / r["density_var"] - 1.0)
+        out[f"rho_i_rel_error_g{i}"] = abs(z["rho_i"] / r["rho_i"] - 1.0)
+        out[f"rho_i_var_rel_error_g{i}"] = abs(z["rho_i_var"] / r["rho_i_var"] - 1.0)
         devs = [float(np.max(d[name + "_max_dev"])) for name in rep["components"] if name + "_max_dev" in d]
         zs = [float(np.max(d[name + "_max_z"])) for name in rep["components"] if name + "_max_z" in d]
         for name in rep["components"]:
