@@ -43,9 +43,10 @@ def _spacings(problem: Problem, params: Params, walls_lo, walls_hi, region_lo, r
 
 
 def build(problem: Problem, params: Params, comm=None, seed: int = 1, timeout: float = 120.0,
-          dt: float | None = None, links=None, where: str = "") -> Setup:
+          dt: float | None = None, links=None, where: str = "", spatial: dict | None = None) -> Setup:
     """links (hybrid.LayerConstraint's): the interfaces of a coupled sub-domain; a region that ends
-    inside the problem box gets its constraint from them."""
+    inside the problem box gets its constraint from them. spatial: the measured correlations of a
+    periodic run (zones.read_h5), for a kriged equilibrium buffer."""
     dim = problem.dim
     box = np.asarray(problem.box, float)
     periodic = np.asarray(problem.periodic, bool)
@@ -152,7 +153,7 @@ def build(problem: Problem, params: Params, comm=None, seed: int = 1, timeout: f
         from .truncated import EbcBuffer
 
         ebc = EbcBuffer.make(problem, params, x_all, np.arange(len(x_all)), rc, mass, seed,
-                             getattr(comm, "rank", 0) if comm is not None else 0)
+                             getattr(comm, "rank", 0) if comm is not None else 0, spatial)
     system = SphSystem(comm, e_hi - e_lo, periodic, fluid, step, seed, origin=e_lo, timeout=timeout,
                        constraint=constraint or ebc)
     system.add(x_all, v_all, np.arange(len(x_all)), t_all)

@@ -114,7 +114,9 @@ class Params:
     modes_blocks: int = 10              # blocks of time origins for the errors
     # truncated domain (truncated.py): the slab y in [box_y - ebc_width, box_y) is an equilibrium buffer (0: none)
     ebc_width: float = 0.0
-    ebc_density: Literal["gaussian", "mean"] = "gaussian"   # the buffer's density: drawn, or the fluid's mean
+    # the buffer's density: drawn from the fluid's Gaussian, kriged (conditioned on the fluid next to it, with
+    # zone_reference's measured density correlation), or the fluid's mean
+    ebc_density: Literal["gaussian", "kriging", "mean"] = "gaussian"
     # zone measurements (zones.py; kind = "periodic", dim = 3, kT > 0): zones y in [g, box_y - ebc_width - g)
     zone_every: int = 0                 # steps between samples (0: off); also uses modes_k, _max_lag, _blocks
     zone_gaps: tuple[float, ...] = (0.0,)
@@ -161,6 +163,8 @@ class Params:
                 f" kT = {pr.kT:g}")
         if self.ebc_width:
             require(self.ebc_width < pr.box[1], "ebc_width", f"must be below box[1] = {pr.box[1]:g}, got {self.ebc_width:g}")
+            require(self.ebc_density != "kriging" or bool(self.zone_reference), "ebc_density",
+                    "'kriging' takes its covariance from a periodic run's zones.h5: set zone_reference")
             require(not self.modes_every, "modes_every", "the box's Fourier modes are meaningless with an"
                     " equilibrium buffer (ebc_width > 0): measure the zones (zone_every) instead")
             require(self.restart is None and self.checkpoint_every is None, "restart",

@@ -55,8 +55,13 @@ def run(ctx) -> dict:
     t0 = time.time()
     links = _links(ctx)
     try:
+        spatial = None
+        if p.ebc_density == "kriging" and p.ebc_width:        # the kriged buffer's covariance (truncated.py)
+            from .zones import read_h5
+
+            spatial = read_h5(Path(ctx.case.dir) / p.zone_reference)["spatial"]
         setup = build(problem, p, comm=ctx.comm, seed=ctx.run.seed, timeout=ctx.run.timeout, links=links,
-                      where=where)
+                      where=where, spatial=spatial)
     except ValueError as exc:
         raise ConfigError(f"{where}.params: {exc}") from None
     sysm = setup.system

@@ -16,7 +16,10 @@ move) and follow `SphSystem`'s constraint protocol (mode BUFFER: no kicks):
                   a face are reflected specularly (y mirrored, v_y reversed)
     after_density their number density drawn from a Gaussian with the mean and variance of this step's
                   fluid summation densities ("gaussian"; the core particles, at least rc from the buffer,
-                  whose supports are complete), or that mean alone ("mean")
+                  whose supports are complete), or that mean alone ("mean"), or from that Gaussian
+                  conditioned on the densities of the 12 nearest fluid particles ("kriging": simple
+                  kriging with the covariance var c(r), c the normalised density correlation a periodic
+                  run measured, zones.py's `spatial`)
 
 The pressure of the missing fluid is supplied by the buffer's conservative (pressure) pair force, the
 equation of state of those drawn densities: a force conditioned on the fluid's own density statistics
@@ -33,6 +36,19 @@ import numpy as np
 
 from .physics import BUFFER, FLUID
 
+KRIGING_NEIGHBOURS = 12      # fluid particles a buffer particle's density is conditioned on
+KRIGING_NUGGET = 0.05        # added to the correlation matrix's diagonal (the measured one is not exactly positive)
+
+
+def correlation_table(spatial: dict):
+    """(r, c) for `EbcBuffer.correlation` from a measured density correlation (bins with a finite value),
+    starting at (0, 1)."""
+    r, c = np.asarray(spatial["r"], float), np.asarray(spatial["density"], float)
+    ok = np.isfinite(c) & (np.asarray(spatial.get("pairs", np.full(len(r), np.inf))) >= 1000)
+    if ok.sum() < 3:
+        raise ValueError("kriging: the reference's density correlation has fewer than 3 measured bins")
+    return np.concatenate([[0.0], r[ok]]), np.concatenate([[1.0], c[ok]])
+
 
 class EbcBuffer:
     """The EBC buffer of one SPH system (module doc); `make` builds it from the initial particles."""
@@ -45,10 +61,16 @@ class EbcBuffer:
         self.reflections = 0               # fluid particles reflected at the fluid faces (this rank)
         self.density_stats = np.zeros(3)   # sums over steps of the core's mean d, var d, and the step count
 
+    def correlation(self, r):
+        """The normalised equal-time correlation of the fluid's summation densities at distance r (kriging):
+        1 at r = 0, linear between the measured bins, 0 beyond them."""
+        return np.interp(r, self.corr_r, self.corr_c, right=0.0)
+
     @classmethod
-    def make(cls, problem, params, x, ids, rc: float, mass: float, seed: int, rank: int = 0) -> "EbcBuffer":
+    def make(cls, problem, params, x, ids, rc: float, mass: float, seed: int, rank: int = 0,
+             spatial: dict | None = None) -> "EbcBuffer":
         """x: every initial particle position (physical), ids: their ids. The lattice points with y >= Y0
-        become the buffer."""
+        become the buffer. spatial (kriging): a periodic run's measured correlations (zones.py's `spatial`)."""
         width, ly = float(params.ebc_width), float(problem.box[1])
         y0 = ly - width
         if width < rc * (1.0 - 1e-9):
@@ -61,7 +83,10 @@ class EbcBuffer:
         buf = x[:, 1] >= y0
         is_buffer = np.zeros(int(ids.max()) + 1, bool)
         is_buffer[ids[buf]] = True
-        return cls(is_buffer, y0, rc, mass, problem.kT, params.ebc_density, seed, rank)
+        ebc = cls(is_buffer, y0, rc, mass, problem.kT, params.ebc_density, seed, rank)
+        if params.ebc_density == "kriging":
+            ebc.corr_r, ebc.corr_c = correlation_table(spatial)
+        return ebc
 
     # ------------------------------------------------------------------ the constraint protocol
     def _own_buffer_rows(self, system) -> np.ndarray:
@@ -105,8 +130,39 @@ class EbcBuffer:
         var = max(s2 / cnt - mean * mean, 0.0)
         self.density_stats += (mean, var, 1.0)
         rows = self._own_buffer_rows(system)
+        if self.density == "kriging":
+            system.d[rows] = self._kriged(system, rows, fluid, mean, var)
+            return
         spread = np.sqrt(var) if self.density == "gaussian" else 0.0
         system.d[rows] = mean + spread * self.rng.standard_normal(len(rows))
+
+    def _kriged(self, system, rows, fluid, mean: float, var: float) -> np.ndarray:
+        """Simple kriging: each buffer particle's density drawn from the Gaussian conditioned on the summation
+        densities of its KRIGING_NEIGHBOURS nearest fluid particles, with the covariance var c(r) (`correlation`,
+        plus a nugget KRIGING_NUGGET var on the diagonal for a positive definite system)."""
+        from scipy.spatial import cKDTree
+
+        if system.decomp.comm is not None:
+            raise ValueError("ebc_density = 'kriging' runs on one rank (it conditions on every fluid particle)")
+        box = np.asarray(system.decomp.box[:3], float)
+        xf = np.mod(system.p.x[fluid, :3], box)
+        xb = np.mod(system.p.x[rows, :3], box)
+        k = min(KRIGING_NEIGHBOURS, len(fluid))
+        _, idx = cKDTree(xf, boxsize=box).query(xb, k=k)
+        obs = xf[idx]                                              # (B, K, 3)
+
+        def dist(a, b):
+            d = a - b
+            d -= box * np.rint(d / box)
+            return np.sqrt((d * d).sum(-1))
+
+        cov = self.correlation(dist(obs[:, :, None, :], obs[:, None, :, :])) + KRIGING_NUGGET * np.eye(k)
+        c0 = self.correlation(dist(obs, xb[:, None, :]))          # (B, K)
+        lam = np.linalg.solve(cov, c0[:, :, None])[:, :, 0]
+        d_obs = system.d[fluid][idx] - mean
+        cond_mean = mean + (lam * d_obs).sum(1)
+        cond_var = var * np.maximum(1.0 + KRIGING_NUGGET - (lam * c0).sum(1), 0.0)
+        return cond_mean + np.sqrt(cond_var) * self.rng.standard_normal(len(rows))
 
     def normals(self, system):
         """None: the buffer's pair forces on the fluid are the full SDPD ones (module doc)."""

@@ -4,8 +4,8 @@ zones of a truncated domain (truncated.py: Y0 = L_y - ebc_width) or the same zon
 Every `zone_every` steps after run.t_equil, over the own fluid particles (`zone_gaps` g; the library's
 `couplet.solvers.particles.zone_modes`):
 - the Fourier modes rho(k), g_L, g_T1, g_T2 of each zone (k = modes_k along x and z), for their ACFs;
-- per zone the kinetic temperature, the density m <N>/V and its variance m^2 Var(N)/V^2 (the particle
-  count N of the zone: zero for a closed zone), the mean of the particles' summation mass densities
+- per zone the kinetic temperature, the density m <N>/V and its variance m^2 Var(N)/V^2 with its block
+  error (the particle count N of the zone: zero for a closed zone), the mean of the particles' summation mass densities
   rho_i = m d_i and their variance;
 - profiles along y (bins of one lattice spacing): count, rho_i, its variance, kT;
 - every 20th sample, the equal-time spatial correlations of the whole fluid slab (zone 0):
@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from couplet.solvers.particles import zone_modes
-from couplet.solvers.particles.fluctuations import box_wavevectors
+from couplet.solvers.particles.fluctuations import box_wavevectors, equal_time_variance
 
 from .physics import FLUID
 
@@ -118,7 +118,7 @@ class SphZones:
             n = series.scalars[:, 0]
             volume = box[0] * box[2] * (hi - lo)
             z["density"] = m * n.mean() / volume                  # the zone's number density, times m
-            z["density_var"] = (m / volume) ** 2 * n.var()       # of the zone's particle count (0: a closed zone)
+            z["density_var"], z["density_var_err"] = equal_time_variance((n - n.mean()) * m / volume, p.modes_blocks)
             z["rho_i"] = s1 / cnt                                 # the particles' summation densities m d_i
             z["rho_i_var"] = s2 / cnt - (s1 / cnt) ** 2
         c, s1, s2, se = self.profile
@@ -129,7 +129,7 @@ class SphZones:
             r_edges = np.linspace(0.0, 2.0 * self.rc, CORR_BINS + 1)
             rep["spatial"] = {"r": 0.5 * (r_edges[1:] + r_edges[:-1]),
                               "density": (self.corr[1] / self.corr[0]) / (dvar / cnt),
-                              "velocity": (self.corr[2] / self.corr[0]) / (vvar / cnt)}
+                              "velocity": (self.corr[2] / self.corr[0]) / (vvar / cnt), "pairs": self.corr[0].copy()}
         return rep
 
     def finish(self, out, rank: int, case_dir) -> dict:
@@ -177,6 +177,8 @@ def compare(rep: dict, ref: dict) -> dict:
         out[f"kT_rel_error_g{i}"] = abs(z["kT"] / r["kT"] - 1.0)
         out[f"density_rel_error_g{i}"] = abs(z["density"] / r["density"] - 1.0)
         out[f"density_var_rel_error_g{i}"] = abs(z["density_var"] / r["density_var"] - 1.0)
+        out[f"density_var_z_g{i}"] = abs(z["density_var"] - r["density_var"]) / max(
+            math.hypot(z["density_var_err"], r["density_var_err"]), 1e-300)
         out[f"rho_i_rel_error_g{i}"] = abs(z["rho_i"] / r["rho_i"] - 1.0)
         out[f"rho_i_var_rel_error_g{i}"] = abs(z["rho_i_var"] / r["rho_i_var"] - 1.0)
         devs = [float(np.max(d[name + "_max_dev"])) for name in rep["components"] if name + "_max_dev" in d]
