@@ -41,13 +41,16 @@ KRIGING_NUGGET = 0.05        # added to the correlation matrix's diagonal (the m
 
 
 def correlation_table(spatial: dict):
-    """(r, c) for `EbcBuffer.correlation` from a measured density correlation (bins with a finite value),
+    """(r, c) for `EbcBuffer.correlation` from a measured density correlation (bins with 1000 pairs or more),
     starting at (0, 1)."""
     r, c = np.asarray(spatial["r"], float), np.asarray(spatial["density"], float)
     ok = np.isfinite(c) & (np.asarray(spatial.get("pairs", np.full(len(r), np.inf))) >= 1000)
     if ok.sum() < 3:
         raise ValueError("kriging: the reference's density correlation has fewer than 3 measured bins")
-    return np.concatenate([[0.0], r[ok]]), np.concatenate([[1.0], c[ok]])
+    # a pair's density product at short r is raised by the pair's own closeness (not a stationary covariance:
+    # measured 1.7 at r = 0.5 spacing): clipped to [0, 1] and made non-increasing, a valid correlation shape
+    c = np.minimum.accumulate(np.clip(c[ok], 0.0, 1.0))
+    return np.concatenate([[0.0], r[ok]]), np.concatenate([[1.0], c])
 
 
 class EbcBuffer:
@@ -149,15 +152,11 @@ class EbcBuffer:
         xb = np.mod(system.p.x[rows, :3], box)
         k = min(KRIGING_NEIGHBOURS, len(fluid))
         _, idx = cKDTree(xf, boxsize=box).query(xb, k=k)
-        obs = xf[idx]                                              # (B, K, 3)
-
-        def dist(a, b):
-            d = a - b
-            d -= box * np.rint(d / box)
-            return np.sqrt((d * d).sum(-1))
-
-        cov = self.correlation(dist(obs[:, :, None, :], obs[:, None, :, :])) + KRIGING_NUGGET * np.eye(k)
-        c0 = self.correlation(dist(obs, xb[:, None, :]))          # (B, K)
+        rel = xf[idx] - xb[:, None, :]                             # (B, K, 3): neighbours about the buffer particle
+        rel -= box * np.rint(rel / box)                            # (minimum image; then all within L/2 of it)
+        pair = rel[:, :, None, :] - rel[:, None, :, :]
+        cov = self.correlation(np.sqrt(np.einsum("bija,bija->bij", pair, pair))) + KRIGING_NUGGET * np.eye(k)
+        c0 = self.correlation(np.sqrt(np.einsum("bia,bia->bi", rel, rel)))   # (B, K)
         lam = np.linalg.solve(cov, c0[:, :, None])[:, :, 0]
         d_obs = system.d[fluid][idx] - mean
         cond_mean = mean + (lam * d_obs).sum(1)
