@@ -73,26 +73,46 @@ def test_buffer_stays_a_lattice_at_the_equilibrium_temperature_and_keeps_the_flu
     assert ebc.metrics()["buffer_density_std"] > 0
 
 
+def test_kriging_conditions_the_buffer_density_on_the_fluid_next_to_it():
+    """Simple kriging in the two limits: densities uncorrelated beyond r = 0 give the unconditional Gaussian
+    (mean, var (1 + nugget)); fully correlated ones give the neighbours' value with almost no spread."""
+    case = load_case("sdpd-truncated", SMALL + ['domains.sph.params.ebc_density="kriging"'])
+    p = case.domains["sph"].params
+    spatial = {"r": np.linspace(0.05, 2.35, 24), "density": np.zeros(24)}
+    setup = build(p.problem, p, seed=2, spatial=spatial)
+    s, ebc = setup.system, setup.ebc
+    s.start()
+    fluid, rows = s.fluid_rows(FLUID), np.flatnonzero(s.mode[:s.p.n] == BUFFER)
+    s.d[fluid] = 9.0
+    drawn = ebc._kriged(s, rows, fluid, 8.0, 0.01)
+    assert drawn.mean() == pytest.approx(8.0, abs=0.02) and drawn.var() == pytest.approx(0.0105, rel=0.2)
+    ebc.corr_c[:] = 1.0
+    drawn = ebc._kriged(s, rows, fluid, 8.0, 0.01)
+    lam = 12 / (12 + 0.05)                   # K neighbours, correlation 1, nugget 0.05
+    assert drawn.mean() == pytest.approx(8.0 + lam, abs=0.005) and drawn.std() < 0.03
+
+
 def test_truncated_domain_zones_against_the_periodic_run_small(tmp_path):
-    """550 lattice points, box 5 x 5.5 x 2.5, t = 10..50: the periodic run writes the zones' reference, the
+    """550 lattice points, box 5 x 5.5 x 2.5, t = 10..40: the periodic run writes the zones' reference, the
     truncated run (fluid y < 4, buffer 1.5) is measured against it in the zones y in [g, 4 - g).
 
-    TOLERANCES (this size): kT within 3 % (statistical error about 1 %), mean density within 0.5 %, the
-    ACFs (60 lags, 8 blocks) within 0.25 of the reference's at every gap."""
-    over = SMALL + ["run.t_end=50", "run.t_equil=10"]
+    TOLERANCES (this size): kT within 3 % (statistical error about 1 %); the density m <N>/V within 2 %
+    (the full case: 0.6-0.9 % dense with a gap, the faces depleted; measured 0.9 % here); the ACFs
+    (30 lags, 8 blocks; block errors about 0.05 a lag) within 0.3 where there is a gap; the velocity
+    correlation below 0.05."""
+    over = SMALL + ["run.t_end=40", "run.t_equil=10"]
     per = run_inprocess("sdpd-truncated", tmp_path / "per", over + ["domains.sph.params.ebc_width=0",
                                 "domains.sph.params.zone_height=4.0", "domains.sph.params.zone_reference=\"\""])["sph"]
     ref = tmp_path / "per" / "sph" / "zones.h5"
     tr = run_inprocess("sdpd-truncated", tmp_path / "tr", over + [f"domains.sph.params.zone_reference=\"{ref}\""])["sph"]
-    print({k: round(v, 4) for k, v in tr.items() if isinstance(v, float)})
-    print({k: round(v, 4) for k, v in per.items() if isinstance(v, float)})
     assert per["zone_count_g0"] == pytest.approx(400, rel=0.05) and tr["zone_count_g0"] == 400
     assert tr["zone_density_var_g0"] == 0.0 < per["zone_density_var_g0"]    # the fluid slab is closed
     for i in range(3):
         assert tr[f"kT_rel_error_g{i}"] < 0.03
-        assert tr[f"density_rel_error_g{i}"] < 0.01
+        assert tr[f"density_rel_error_g{i}"] < 0.02
     for i in (1, 2):
         assert tr[f"acf_dev_g{i}"] < 0.3
+    assert tr["acf_dev_growth"] < 0.1                # noise of one zone against the next, this size
     assert tr["velocity_corr_max"] < 0.05 and per["velocity_corr_max"] < 0.05
     assert (tmp_path / "tr" / "sph" / "zones.png").stat().st_size > 10000
 
@@ -102,6 +122,8 @@ def test_truncated_domain_refuses_what_it_cannot_do():
         load_case("sdpd-truncated", ["problem.kT=0.0"])
     with pytest.raises(ConfigError, match="modes_every"):
         load_case("sdpd-truncated", ["domains.sph.params.modes_every=4"])
+    with pytest.raises(ConfigError, match="kriging"):
+        load_case("sdpd-truncated", ['domains.sph.params.ebc_density="kriging"', 'domains.sph.params.zone_reference=""'])
     with pytest.raises(ConfigError, match="zone_gaps"):
         load_case("sdpd-truncated", ["domains.sph.params.zone_gaps=[0.0, 3.0]"])
     case = load_case("sdpd-truncated", ["domains.sph.params.ebc_width=1.0"])

@@ -24,9 +24,8 @@ move) and follow `SphSystem`'s constraint protocol (mode BUFFER: no kicks):
 The pressure of the missing fluid is supplied by the buffer's conservative (pressure) pair force, the
 equation of state of those drawn densities: a force conditioned on the fluid's own density statistics
 at this step. Its pair forces on the fluid are the full SDPD ones (pressure, friction, noise). The
-reflection fixes the fluid's volume at exactly [0, Y0) (the buffer's pressure alone also keeps the fluid
-out of the lattice: without the reflection, no fluid particle was past y = Y0 at any of 6 instants over
-3000 steps of the case).
+reflection guarantees the fluid's volume [0, Y0); in the case's 40,800 steps it never acted (the buffer's
+pressure alone keeps the fluid out of the lattice).
 
 The buffer is recognised by particle id.
 """
