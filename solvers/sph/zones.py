@@ -241,13 +241,10 @@ def read_h5(path) -> dict:
 def plot(path, rep: dict, ref: dict | None = None) -> None:
     """Per component (columns), the ACF at the first wave vector of every zone (colours), the reference's
     dashed; a last column with the density and temperature profiles."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from couplet.solvers.common import plots
 
     comps = rep["components"]
-    fig, axes = plt.subplots(1, len(comps) + 1, figsize=(3.6 * (len(comps) + 1), 3.2))
+    fig, axes = plots.subplots(1, len(comps) + 1, figsize=(3.6 * (len(comps) + 1), 3.2))
     ref_by_gap = {} if ref is None else {round(z["gap"], 9): z for z in ref["zones"]}
     for ax, name in zip(axes, comps):
         for i, z in enumerate(rep["zones"]):
@@ -268,6 +265,4 @@ def plot(path, rep: dict, ref: dict | None = None) -> None:
     ax.plot(pr["y"], pr["density_var"] / np.nanmean(pr["density_var"]), label="var rho / mean")
     ax.set(xlabel="y", title="profiles")
     ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    plots.save(fig, path, dpi=100)
