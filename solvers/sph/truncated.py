@@ -19,7 +19,8 @@ move) and follow `SphSystem`'s constraint protocol (mode BUFFER: no kicks):
                   whose supports are complete), or that mean alone ("mean"), or from that Gaussian
                   conditioned on the densities of the 12 nearest fluid particles ("kriging": simple
                   kriging with the covariance var c(r), c the normalised density correlation a periodic
-                  run measured, zones.py's `spatial`)
+                  run measured, zones.py's `spatial`; not validated: its one full-size run ended
+                  at step 16,183 with non-finite positions, see the case README)
 
 The pressure of the missing fluid is supplied by the buffer's conservative (pressure) pair force, the
 equation of state of those drawn densities: a force conditioned on the fluid's own density statistics
