@@ -189,13 +189,24 @@ class MaxwellBuffer(Constraint):
             raise ValueError(f"reset must be 'all' or 'tangential', got {reset!r}")
         self.reset = reset
 
+    def rows(self, sim) -> np.ndarray:
+        """The own fluid rows the buffer resets (the region-shape hook: here the layer [y0, y1))."""
+        p = sim.system.p
+        return layer_rows(p.x, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1)
+
+    def mean_velocity(self, p, rows) -> np.ndarray:
+        """[len(rows), 3]: the continuum's velocity at the rows (here V(y) along x, linear in the layer)."""
+        frac = (p.x[rows, 1] - self.y0) / (self.y1 - self.y0)
+        out = np.zeros((len(rows), 3))
+        out[:, 0] = self.u_lo + (self.u_hi - self.u_lo) * frac
+        return out
+
     def after_step(self, sim):
         p = sim.system.p
-        rows = layer_rows(p.x, p.type, p.wlocal, p.n, sim.n_fluid, self.y0, self.y1)
+        rows = self.rows(sim)
         if len(rows):
-            frac = (p.x[rows, 1] - self.y0) / (self.y1 - self.y0)
             v = self.rng.normal(0.0, np.sqrt(self.kT / self.mass), (len(rows), 3))
-            v[:, 0] += self.u_lo + (self.u_hi - self.u_lo) * frac
+            v += self.mean_velocity(p, rows)
             if self.reset == "tangential":
                 v[:, 1] = p.v[rows, 1]
             p.v[rows] = v
