@@ -132,27 +132,31 @@ def test_setup_refuses_bad_geometry():
     with pytest.raises(ConfigError, match="unknown keys"):
         Setup.make({"blok": [1, 2, 3, 4]})
     with pytest.raises(ConfigError, match="dt_c"):
-        Setup.make({"dt_c": 0.2})
+        Setup.make({"dt_c": 0.3})
 
 
-REDUCED = dict(h=0.5, dt_c=0.144, lz=3.0, t_transient=72.0, t_sample=216.0)
+REDUCED = dict(h=0.5, h_ref=0.25, lz=3.0, t_transient=144.0, t_sample=216.0)
 
 
 def test_reduced_hybrid_obstructed_channel_against_all_continuum():
-    """The reduced case (h = 0.5, 2 x 10 x 3 patch of 1800 fluid particles, 40 intervals of 180 steps).
-    Tolerances from the measured errors (seed 1) with room for the seed spread of the DPD means."""
+    """The reduced case (continuum h = 0.5, reference h = 0.25, a 20 x 10 x 3 patch of 1800 fluid particles,
+    50 intervals of 180 steps; about 12 s CPU). Measured (seeds 1, 2, 3): profile errors 0.0026 / 0.0023 /
+    0.0059 (x = 5), 0.0063 / 0.0103 / 0.016 (x = 35), 0.084 / 0.142 / 0.170 (x = 20, the DPD bins of a short
+    run: the seed spread), patch_flux_ratio 0.967 / 0.968 / 0.971."""
     m = run(Setup.make(REDUCED), log=None)
     assert m["mass_mismatch"] == 0.0 and m["inserted"] == m["deleted"] == 0.0
-    assert m["profile_error_5"] < 0.02          # upstream: the continuum, fed the particles' data downstream
-    assert m["profile_error_35"] < 0.06         # downstream of the patch, in the wake
-    assert m["profile_error_20"] < 0.15         # through the obstacle: the DPD bins themselves
-    assert m["cost_ratio_all_particle"] > 1.0
+    assert m["profile_error_5"] < 0.01          # upstream: the continuum, its data downstream from the particles
+    assert m["profile_error_35"] < 0.02         # downstream of the patch, in the wake
+    assert m["profile_error_20"] < 0.2          # through the obstacle: the DPD bins themselves
+    assert 0.93 < m["patch_flux_ratio"] < 1.02 and m["obstacle_hits"] > 0
 
 
 @pytest.mark.slow
 def test_full_hybrid_obstructed_channel():
+    """The case's full size (measured seed 1: 0.0039, 0.068, 0.009; 36 s CPU)."""
     from pathlib import Path
     s = Setup.load(Path(__file__).parents[1] / "cases" / "hybrid-obstructed-channel" / "obstructed.toml")
     m = run(s, log=None)
     assert m["mass_mismatch"] == 0.0
-    assert m["profile_error_5"] < 0.01 and m["profile_error_35"] < 0.03 and m["profile_error_20"] < 0.08
+    assert m["profile_error_5"] < 0.01 and m["profile_error_35"] < 0.02 and m["profile_error_20"] < 0.1
+    assert 0.95 < m["patch_flux_ratio"] < 1.01

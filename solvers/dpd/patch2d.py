@@ -31,7 +31,7 @@ import json
 import sys
 import time
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -51,11 +51,12 @@ class Setup:
     Lx: float = 40.0                 # channel length
     H: float = 10.0                  # channel height
     h: float = 0.25                  # continuum cell width
-    u_max: float = 1.0               # inflow centre-line velocity U
+    h_ref: float | None = None       # the all-continuum reference's cell width (None: h)
+    u_max: float = 0.5               # inflow centre-line velocity U
     nu: float = 0.292                # eta / rho = 0.876 / 3 (cases/dpd-poiseuille-periodic, dt = 0.04)
-    dt_c: float = 0.072              # continuum step
+    dt_c: float = 0.144              # continuum step
     xp: tuple[float, float] = (10.0, 30.0)          # the DPD patch [xp0, xp1]
-    block: tuple[float, float, float, float] = (18.0, 22.0, 3.0, 7.0)   # obstacle x0, x1, y0, y1
+    block: tuple[float, float, float, float] = (19.0, 21.0, 4.0, 6.0)   # obstacle x0, x1, y0, y1
     layer: float = 1.0               # Maxwell buffer strip width at each end of the patch
     gap: float = 1.0                 # from a buffer strip to the continuum's internal boundary
     bin: float = 1.0                 # DPD bin size (x and y)
@@ -73,7 +74,6 @@ class Setup:
     seed: int = 1
     stations: tuple[float, ...] = (5.0, 20.0, 35.0)
     steady_tol: float = 1e-7         # the reference's steady state: max |du/dt|
-    tolerance: dict = field(default_factory=dict)   # station -> max profile error / U (checked by tests)
 
     @classmethod
     def load(cls, path) -> "Setup":
@@ -102,6 +102,8 @@ class Setup:
                 raise ConfigError(f"{where}: {key}: {what}, got {getattr(self, key)!r}")
         for key in ("Lx", "H", "h"):
             need(round(getattr(self, key) / self.h, 9) % 1 == 0, key, "must be a whole number of cells h")
+        need(self.h_ref is None or (0 < self.h_ref <= self.h and round(self.h / self.h_ref, 9) % 1 == 0), "h_ref",
+             "must divide h (the reference is at least as fine as the hybrid's continuum)")
         x0, x1 = self.xp
         need(0 < x0 < x1 < self.Lx, "xp", "the patch [xp0, xp1] must lie inside (0, Lx)")
         bx0, bx1, by0, by1 = self.block
@@ -113,6 +115,11 @@ class Setup:
         need(round(self.n_t * self.dt / self.dt_c, 9) % 1 == 0, "dt_c", "must divide dt_comm = n_t dt")
 
     @property
+    def c2(self) -> float:
+        """The DPD fluid's squared speed of sound dp/drho (Groot & Warren: p = rho kT + 0.101 a rho^2)."""
+        return self.kT + 2 * 0.101 * self.a * self.rho
+
+    @property
     def dt_comm(self) -> float:
         return self.n_t * self.dt
 
@@ -121,15 +128,16 @@ class Setup:
         return self.xp[0] + self.layer + self.gap, self.xp[1] - self.layer - self.gap
 
 
-def channel(s: Setup) -> ChannelGrid:
-    g = ChannelGrid(round(s.Lx / s.h), round(s.H / s.h), s.h, s.nu, s.dt_c, s.u_max)
+def channel(s: Setup, h: float | None = None) -> ChannelGrid:
+    h = s.h if h is None else h
+    g = ChannelGrid(round(s.Lx / h), round(s.H / h), h, s.nu, s.dt_c * h / s.h, s.u_max)
     g.u[:] = g.inflow                    # start from the Poiseuille flow of the empty channel
     return g
 
 
 def reference(s: Setup) -> ChannelGrid:
-    """The all-continuum run: the block as zero-velocity faces, to steady state."""
-    g = channel(s)
+    """The all-continuum run (cells h_ref): the block as zero-velocity faces, to steady state."""
+    g = channel(s, s.h_ref)
     bx0, bx1, by0, by1 = s.block
     g.impose(*g.region_masks(lambda x, y: (x >= bx0) & (x <= bx1) & (y >= by0) & (y <= by1)))
     for _ in range(200000):
@@ -260,8 +268,20 @@ def run(s: Setup, out: Path | None = None, log=print) -> dict:
             source = "dpd"
         else:
             y, u, source = g.yc, u_cont, "continuum"
+            u_ref = np.interp(g.yc, ref.yc, u_ref)
         metrics[f"profile_error_{x:g}"] = float(np.max(np.abs(u - u_ref)) / s.u_max)
         profiles[x] = (y, u, u_ref, source)
+    # the particles' mass flux through the station columns against the continuum's, and the density
+    # contrast along the patch (fluid bins, y-averaged; the DPD fluid is compressible: dp / (rho c^2))
+    count = sample_sums[0]
+    per_bin = count.sum() / max(np.count_nonzero(count), 1)
+    flux = s.bin * sample_sums[1].sum(axis=1) / per_bin                  # [nx]: sum over the column of n u / rho
+    n_x = np.array([c[c > 0].mean() / per_bin for c in count])
+    inner = slice(round(s.layer / s.bin), bins.nx - round(s.layer / s.bin))
+    metrics["patch_flux_ratio"] = float(flux[inner].mean() / flux_in)
+    metrics["density_contrast"] = float(n_x[inner].max() - n_x[inner].min())
+    p_ref = np.interp([s.xp[0] + s.layer, s.xp[1] - s.layer], ref.xc, ref.p[:, ref.ny // 2])
+    metrics["reference_dp_over_rho_c2"] = float((p_ref[0] - p_ref[1]) / s.c2)
     steps = intervals * s.n_t
     n_all = sim.system.p.n_local                               # every row the engine steps (fluid and frozen)
     per_ps = dpd_s / (steps * n_all)

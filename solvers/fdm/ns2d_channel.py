@@ -11,7 +11,9 @@ Faces of imposed velocity (`impose(mask_u, mask_v, values)`): the velocity on th
 data. An obstacle is such a region with zero data (a staircase of whole cells); the hybrid run's
 particle patch is one with the particle averages as data: the continuum's internal boundary (Schwarz).
 The projection does not touch imposed faces (the Poisson operator D diag(open) G), so the data enter
-the free region as they are; cells with no free face are decoupled (phi = 0 there).
+the free region as they are; cells with no free face are decoupled (phi = 0 there). A free region that
+the data enclose (no path to the outlet, e.g. the channel upstream of a region spanning its height) has a
+pressure problem only when the data conserve its mass: the caller makes the data's flux match the inflow's.
 """
 from __future__ import annotations
 
