@@ -47,7 +47,7 @@ def test_obstacle_faces_stay_zero_and_interior_data_reproduce_the_flow_outside()
     assert np.ptp(g.flux()) < 1e-12
     assert g.u_at(20.0)[8:12].max() == 0.0 and g.u_at(20.0).max() > 1.4    # the flow goes round the block
     h = ChannelGrid(80, 20, 0.5, 0.292, 0.05, 1.0)
-    mu, mv = h.region_masks(lambda x, y: (x >= 12) & (x <= 28) & (y == y))
+    mu, mv = h.region_masks(lambda x, y: (x >= 12) & (x <= 28))
     h.impose(mu, mv, g.u[1:], g.v[:, 1:-1])
     steady(h, 1e-8)
     assert np.abs(h.u - g.u).max() < 1e-6 and np.abs(h.v - g.v).max() < 1e-6
@@ -133,6 +133,13 @@ def test_setup_refuses_bad_geometry():
         Setup.make({"blok": [1, 2, 3, 4]})
     with pytest.raises(ConfigError, match="dt_c"):
         Setup.make({"dt_c": 0.3})
+
+
+def test_the_case_file_loads_with_its_stated_geometry():
+    from pathlib import Path
+    s = Setup.load(Path(__file__).parents[1] / "cases" / "hybrid-obstructed-channel" / "obstructed.toml")
+    assert s.hole == (12.0, 28.0) and s.dt_comm == pytest.approx(7.2) and s.block == (19.0, 21.0, 4.0, 6.0)
+    assert s.c2 == pytest.approx(16.15) and s.u_max / np.sqrt(s.c2) < 0.3     # Ma < 0.3
 
 
 REDUCED = dict(h=0.5, h_ref=0.25, lz=3.0, t_transient=144.0, t_sample=216.0)

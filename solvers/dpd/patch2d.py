@@ -191,7 +191,7 @@ def run(s: Setup, out: Path | None = None, log=print) -> dict:
     w, x0 = s.wall_thickness, s.xp[0]
     g = channel(s)
     lo, hi = s.hole
-    mu, mv = g.region_masks(lambda x, y: (x >= lo) & (x <= hi) & (y == y))
+    mu, mv = g.region_masks(lambda x, y: (x >= lo) & (x <= hi))
     pu, pv = g.face_points()
     g.impose(mu, mv, g.u[1:], g.v[:, 1:-1])
     flux_in = g.flux()[0]

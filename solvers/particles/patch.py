@@ -57,6 +57,7 @@ class StripBuffer(MaxwellBuffer):
     name = "maxwell_buffer_strips"
 
     def __init__(self, strips, mass: float, kT: float, dt: float, seed: int = 1, rank: int = 0):
+        # the base's y layer and area are not used: rows() and mean_velocity() give the region and target
         super().__init__((0.0, 1.0), 1.0, mass, kT, dt, seed=seed, sublayers=1, line="top", rank=rank)
         strips = np.asarray(strips, float).reshape(-1, 2)
         if np.any(strips[:, 1] <= strips[:, 0]):
