@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from couplet.run.case import REPO_CASES, load_case
+from couplet.run.case import REPO_CASES, find_case, load_case
 from couplet.interface.errors import ConfigError
 
 
@@ -126,3 +126,10 @@ def test_holds_for_must_name_keys_of_the_case(tmp_path):
     case.write_text(BASE + '\n[metrics.max_error]\nmax = 1.0\nholds_for = ["domains.left.params.DD"]\n')
     with pytest.raises(ConfigError, match=r"metrics\.max_error\.holds_for: 'domains\.left\.params\.DD' is not a key"):
         load_case(case)
+
+
+def test_a_case_folder_without_case_toml_is_named(tmp_path):
+    """A folder that exists but holds no case.toml says so, instead of 'no such case'."""
+    (tmp_path / "half-built").mkdir()
+    with pytest.raises(ConfigError, match=r"the folder .*half-built has no case.toml"):
+        find_case(tmp_path / "half-built")

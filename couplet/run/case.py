@@ -135,6 +135,9 @@ def find_case(name_or_path: str | Path | None) -> Path:
     for path in candidates:
         if path.is_file():
             return path.resolve()
+    folder = next((d for d in (Path(name), Path("cases") / name, REPO_CASES / name) if d.is_dir()), None)
+    if folder is not None:
+        raise ConfigError(f"case {name!r}: the folder {folder} has no case.toml (its README says how it runs)")
     known = sorted(p.parent.name for p in REPO_CASES.glob("*/case.toml"))
     raise ConfigError(f"case {name!r}: no such case file or directory{did_you_mean(name, known)};"
                       f" known cases: {', '.join(known)}")
