@@ -99,6 +99,15 @@ def write_fields(folder: Path, groups: dict, attrs: dict | None = None, name: st
     return h5
 
 
+def write_group(group, values: dict) -> None:
+    """A dict into an HDF5 group: scalars as attributes, arrays as datasets."""
+    for key, val in values.items():
+        if np.ndim(val) == 0:
+            group.attrs[key] = val
+        else:
+            group.create_dataset(key, data=np.asarray(val))
+
+
 def save_checkpoint(path: Path, arrays: dict, scalars: dict) -> None:
     """Arrays and JSON-able scalars into one HDF5 file (written to a temporary, then renamed)."""
     path = Path(path)

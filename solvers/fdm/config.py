@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from couplet.solvers.common.params import require
+from couplet.solvers.common.params import require, require_above, require_at_least
 
 
 @dataclass
@@ -29,10 +29,10 @@ class ChannelParams:
     times: list[float] = field(default_factory=lambda: [0.02, 0.1])   # ... at t nu / H^2 (H = y0 + L), and steady
 
     def __post_init__(self):
-        require(self.ny >= 2, "ny", f"must be >= 2, got {self.ny}")
-        require(self.y0 >= 0, "y0", f"must be >= 0, got {self.y0}")
-        require(self.density > 0, "density", f"must be > 0, got {self.density}")
-        require(self.windows >= 1, "windows", f"must be >= 1, got {self.windows}")
+        require_at_least(self, 2, "ny")
+        require_at_least(self, 0, "y0")
+        require_above(self, 0, "density")
+        require_at_least(self, 1, "windows")
         require(self.L > 0 and self.nu > 0, "nu", f"L and nu must be > 0, got L = {self.L}, nu = {self.nu}")
         require(self.dt is None or self.dt > 0, "dt", f"must be > 0, got {self.dt}")
         if self.scheme == "explicit" and self.dt is not None:
@@ -59,7 +59,7 @@ class CavityParams:
     coupled: list[str] = field(default_factory=list)
 
     def __post_init__(self):
-        require(self.n >= 4, "n", f"must be >= 4, got {self.n}")
+        require_at_least(self, 4, "n")
         require(self.L > 0 and self.nu > 0, "nu", f"L and nu must be > 0, got L = {self.L}, nu = {self.nu}")
         require(0 < self.cfl <= 1, "cfl", f"must be in (0, 1], got {self.cfl}")
         require(self.dt is None or self.dt > 0, "dt", f"must be > 0, got {self.dt}")
@@ -68,7 +68,7 @@ class CavityParams:
             require(self.dt <= limit * (1 + 1e-12), "dt", f"{self.dt:g} is above the advective CFL limit"
                     f" h / U = {limit:.6g} (h = L / n, U = max(|lid|, 1)): the explicit advection is unstable"
                     f" there; use dt <= {0.5 * limit:.6g} (cfl = 0.5)")
-        require(self.steady_tol >= 0, "steady_tol", f"must be >= 0, got {self.steady_tol}")
+        require_at_least(self, 0, "steady_tol")
         sides = ("bottom", "top", "left", "right")
         bad = [s for s in self.coupled if s not in sides]
         require(not bad, "coupled", f"unknown sides {bad}; expected some of {list(sides)}")
@@ -97,7 +97,7 @@ class Heat2DParams:
 
     def __post_init__(self):
         require(self.nx >= 2 and self.ny >= 2, "nx", f"nx and ny must be >= 2, got {self.nx}, {self.ny}")
-        require(self.D > 0, "D", f"must be > 0, got {self.D}")
+        require_above(self, 0, "D")
         require(self.cfl > 0 and (self.scheme == "implicit" or self.cfl <= 0.5), "cfl",
                 f"must be > 0 (and <= 0.5 for the explicit scheme), got {self.cfl}")
         require(0 <= self.x[0] < self.x[1] <= self.Lx + 1e-12, "x", f"must lie in [0, Lx], got {list(self.x)}")
@@ -129,12 +129,11 @@ class Params:
     heat2d: Heat2DParams = field(default_factory=Heat2DParams)      # problem = "heat2d"
 
     def __post_init__(self):
-        require(self.D > 0, "D", f"must be > 0, got {self.D}")
-        require(self.L > 0, "L", f"must be > 0, got {self.L}")
+        require_above(self, 0, "D", "L")
         require(0.0 <= self.x[0] < self.x[1] <= self.L + 1e-12, "x",
                 f"must satisfy 0 <= x[0] < x[1] <= L = {self.L}, got {list(self.x)}")
-        require(self.nx >= 2, "nx", f"must be >= 2, got {self.nx}")
-        require(self.cfl > 0, "cfl", f"must be > 0, got {self.cfl}")
+        require_at_least(self, 2, "nx")
+        require_above(self, 0, "cfl")
         require(self.scheme == "implicit" or self.cfl <= 0.5, "cfl",
                 f"explicit diffusion is unstable for cfl > 0.5, got {self.cfl}")
         require(self.dt is None or self.dt > 0, "dt", f"must be > 0, got {self.dt}")

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from couplet.solvers.common.params import require
+from couplet.solvers.common.params import require, require_above, require_at_least
 
 from .expr import Expression, ExpressionError
 from .mesh import BOUNDARIES
@@ -26,13 +26,12 @@ class MeshParams:
     refine: int = 0                      # uniform refinements: nx, ny times 2**refine (mesh sweeps)
 
     def __post_init__(self):
-        require(self.refine >= 0, "refine", f"must be >= 0, got {self.refine}")
+        require_at_least(self, 0, "refine")
         # applied here once, so the resolved config records the cells actually used
         self.nx, self.ny, self.refine = self.nx * 2**self.refine, self.ny * 2**self.refine, 0
         require(self.x[1] > self.x[0], "x", f"must satisfy x[0] < x[1], got {list(self.x)}")
         require(self.y[1] > self.y[0], "y", f"must satisfy y[0] < y[1], got {list(self.y)}")
-        require(self.nx >= 1, "nx", f"must be >= 1, got {self.nx}")
-        require(self.ny >= 1, "ny", f"must be >= 1, got {self.ny}")
+        require_at_least(self, 1, "nx", "ny")
 
 
 @dataclass
@@ -75,13 +74,11 @@ class CouplingParams:
     max_iterations: int = 100
 
     def __post_init__(self):
-        require(self.overlap >= 0, "overlap", f"must be >= 0, got {self.overlap}")
-        require(self.gamma1 >= 0, "gamma1", f"must be >= 0, got {self.gamma1}")
-        require(self.gamma2 >= 0, "gamma2", f"must be >= 0, got {self.gamma2}")
+        require_at_least(self, 0, "overlap", "gamma1", "gamma2")
         require(0 < self.relaxation <= 1, "relaxation", f"must be in (0, 1], got {self.relaxation}")
-        require(self.reuse >= 0, "reuse", f"must be >= 0, got {self.reuse}")
+        require_at_least(self, 0, "reuse")
         require(0 < self.tolerance < 1, "tolerance", f"must be in (0, 1), got {self.tolerance}")
-        require(self.max_iterations >= 1, "max_iterations", f"must be >= 1, got {self.max_iterations}")
+        require_at_least(self, 1, "max_iterations")
 
 
 @dataclass
@@ -103,7 +100,7 @@ class Params:
     def __post_init__(self):
         require(self.order in (1, 2) and not isinstance(self.order, bool), "order",
                 f"must be 1 or 2, got {self.order!r}")
-        require(self.kappa > 0, "kappa", f"must be > 0, got {self.kappa}")
+        require_above(self, 0, "kappa")
         names = BOUNDARIES[self.mesh.kind]
         from .expr import _hint
         for name in self.boundary:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from couplet.interface.errors import ConfigError
-from couplet.solvers.common.params import require
+from couplet.solvers.common.params import require, require_above, require_at_least
 
 SIDES = ("bottom", "top")
 SEND_PORT = "u_particle*"
@@ -53,14 +53,13 @@ class CouplingParams:
     def __post_init__(self):
         require(0.0 < self.eps <= 1.0, "eps",
                 f"must be in (0, 1] (eps > 1 overshoots the target every step), got {self.eps}")
-        require(self.layer > 0, "layer", f"must be > 0, got {self.layer}")
-        require(self.sublayers >= 1, "sublayers", f"must be >= 1, got {self.sublayers}")
-        require(self.bin > 0, "bin", f"must be > 0, got {self.bin}")
-        require(self.t_equil >= 0, "t_equil", f"must be >= 0, got {self.t_equil}")
+        require_above(self, 0, "layer", "bin")
+        require_at_least(self, 1, "sublayers")
+        require_at_least(self, 0, "t_equil")
         require(self.modes_every >= 0, "modes_every", f"must be >= 0 (0: no mode sampling), got {self.modes_every}")
         require(len(self.modes) > 0 and all(int(n) == n and n > 0 for n in self.modes), "modes",
                 f"must be positive whole wave numbers, got {list(self.modes)}")
-        require(self.modes_lag > 0, "modes_lag", f"must be > 0, got {self.modes_lag}")
+        require_above(self, 0, "modes_lag")
         if self.hybrid:
             require(self.truncated, "top", "the hybrid mode needs at least one side 'truncation' (bottom, top)")
             names = [n for s in self.truncated for n in (self.target_field(s), self.stress_field(s))]

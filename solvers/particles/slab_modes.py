@@ -24,6 +24,9 @@ import time
 import numpy as np
 from numba import njit
 
+from couplet.solvers.common.output import write_group
+from couplet.solvers.common.plots import save, subplots
+
 from . import fluctuations as fl
 from . import hydrodynamics as hd
 
@@ -86,12 +89,16 @@ class SlabModeSampler:
                               self.edges, self.axis)
         if self.allreduce is not None:
             row = self.allreduce(row)
-        for s, part in enumerate(row.reshape(len(self.series), -1)):
-            if part[-3] > 0:
-                self.series[s].rows.append(part)
+        self._keep(row.reshape(len(self.edges) - 1, -1))
         if self._timed:
             self.seconds += time.perf_counter() - t0
         self._timed = True
+
+    def _keep(self, slabs) -> None:
+        """Add one sample's raw row of every slab (rows [slabs, 8 K + 3]) to its series."""
+        for s, part in enumerate(slabs):
+            if part[-3] > 0:
+                self.series[s].rows.append(part)
 
 
 def analyse_slabs(sampler: SlabModeSampler, dt: float, max_lag: float, blocks: int = 10, nu: float | None = None,
@@ -144,24 +151,14 @@ def write_slabs_h5(path, rep: dict) -> None:
         f.attrs["blocks"] = rep["blocks"]
         f.create_dataset("k", data=rep["k"])
         for s, slab in enumerate(rep["slabs"]):
-            g = f.create_group(f"slab{s}")
-            for key, val in slab.items():
-                if np.ndim(val) == 0:
-                    g.attrs[key] = val
-                else:
-                    g.create_dataset(key, data=np.asarray(val))
+            write_group(f.create_group(f"slab{s}"), slab)
 
 
 def plot_slabs(path, rep: dict, nu: float | None = None) -> None:
     """The first component's ACF per wave vector (columns) and slab (curves), with exp(-nu k^2 t) dashed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     name = rep["components"][0]
     ks = rep["k"]
-    fig, axes = plt.subplots(1, len(ks), figsize=(4.5 * len(ks), 3.4), squeeze=False)
+    fig, axes = subplots(1, len(ks), figsize=(4.5 * len(ks), 3.4), squeeze=False)
     for q, ax in enumerate(axes[0]):
         for s, slab in enumerate(rep["slabs"]):
             t, c, e = slab["t"], slab[name + "_acf"][q], slab[name + "_err"][q]
@@ -174,6 +171,4 @@ def plot_slabs(path, rep: dict, nu: float | None = None) -> None:
         ax.set(xlabel="t", title=f"C_{name}, k = {np.round(ks[q], 4).tolist()}")
         ax.title.set_fontsize(8)
         ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)

@@ -19,12 +19,10 @@ run, not with exp(-nu k^2 t) (`compare_zones`).
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from . import fluctuations as fl
-from .slab_modes import slab_sample_row
+from .slab_modes import SlabModeSampler
 
 
 def zone_slab_edges(lo: float, hi: float, gaps) -> np.ndarray:
@@ -37,44 +35,32 @@ def zone_slab_edges(lo: float, hi: float, gaps) -> np.ndarray:
     return np.concatenate([lo + g, (hi - g)[::-1]])
 
 
-class ZoneModeSampler:
-    """On-the-fly modes of every nested zone, summed over the ranks by `allreduce` (None: one process).
-    Times itself (`seconds`, from the second sample on: the first loads the compiled kernel)."""
+class ZoneModeSampler(SlabModeSampler):
+    """On-the-fly modes of every nested zone, summed over the ranks by `allreduce` (None: one process):
+    the slab sampler on the zones' ring edges, each zone the sum of the slabs it holds. Times itself
+    (`seconds`, from the second sample on: the first loads the compiled kernel)."""
 
     def __init__(self, k, lo: float, hi: float, gaps, axis: int = 1, allreduce=None):
-        self.k = np.ascontiguousarray(np.atleast_2d(np.asarray(k, float)))
+        k = np.atleast_2d(np.asarray(k, float))
         if axis not in (0, 1, 2):
             raise ValueError(f"zone axis must be 0, 1 or 2, got {axis}")
-        if np.any(self.k[:, axis] != 0.0):
-            raise ValueError(f"wave vectors must lie along the zones (component {axis} zero), got {self.k.tolist()}")
+        if np.any(k[:, axis] != 0.0):
+            raise ValueError(f"wave vectors must lie along the zones (component {axis} zero), got {k.tolist()}")
+        super().__init__(k, zone_slab_edges(lo, hi, gaps), axis, allreduce)
         self.gaps = np.asarray(gaps, float)
-        self.lo, self.hi, self.axis, self.allreduce = float(lo), float(hi), axis, allreduce
-        self.edges = np.ascontiguousarray(zone_slab_edges(lo, hi, gaps))
+        self.lo, self.hi = float(lo), float(hi)
         self.series = [fl.ModeSeries(self.k) for _ in self.gaps]
-        self.seconds = 0.0
-        self._timed = False
 
     def zone(self, i: int) -> tuple[float, float]:
         return self.lo + self.gaps[i], self.hi - self.gaps[i]
 
-    def sample(self, x, v, m) -> None:
-        """x, v: (n, 3) of this rank's own particles; m: their masses (an array or one value). A zone
-        without particles in a sample gets no sample (its mode is undefined then)."""
-        t0 = time.perf_counter()
-        m = np.full(len(x), float(m)) if np.ndim(m) == 0 else np.ascontiguousarray(m, float)
-        row = slab_sample_row(np.ascontiguousarray(x, float), np.ascontiguousarray(v, float), m, self.k,
-                              self.edges, self.axis)
-        if self.allreduce is not None:
-            row = self.allreduce(row)
-        slabs = row.reshape(len(self.edges) - 1, -1)
+    def _keep(self, slabs) -> None:
+        """Zone i holds the slabs i .. last - i; a zone without particles in a sample gets no sample."""
         last = len(slabs) - 1
         for i, series in enumerate(self.series):
             part = slabs[i:last - i + 1].sum(axis=0)
             if part[-3] > 0:
                 series.rows.append(part)
-        if self._timed:
-            self.seconds += time.perf_counter() - t0
-        self._timed = True
 
 
 def analyse_zones(sampler: ZoneModeSampler, dt: float, max_lag: float, blocks: int = 10,

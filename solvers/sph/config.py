@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from couplet.solvers.common.params import require
+from couplet.solvers.common.params import require, require_above, require_at_least
 
 KERNELS = ("quintic", "wendland_c2", "wendland_c4", "lucy")
 
@@ -54,16 +54,13 @@ class Problem:
         require(self.dim in (2, 3), "dim", f"must be 2 or 3, got {self.dim}")
         require(len(self.box) == self.dim and all(b > 0 for b in self.box), "box",
                 f"needs {self.dim} positive lengths, got {list(self.box)}")
-        require(self.rho0 > 0, "rho0", f"must be > 0, got {self.rho0}")
-        require(self.eta >= 0, "eta", f"must be >= 0, got {self.eta}")
-        require(self.c > 0, "c", f"must be > 0, got {self.c}")
-        require(self.gamma >= 1, "gamma", f"must be >= 1, got {self.gamma}")
-        require(self.kT >= 0, "kT", f"must be >= 0, got {self.kT}")
-        require(self.beta_max >= 1, "beta_max", f"must be >= 1, got {self.beta_max}")
+        require_above(self, 0, "rho0", "c")
+        require_at_least(self, 0, "eta", "kT")
+        require_at_least(self, 1, "gamma", "beta_max")
         require(len(self.g) == self.dim, "g", f"needs {self.dim} components, got {list(self.g)}")
         require(all(t > 0 for t in self.times), "times", f"must be > 0, got {list(self.times)}")
-        require(self.amplitude >= 0, "amplitude", f"must be >= 0, got {self.amplitude}")
-        require(self.wavenumber >= 1, "wavenumber", f"must be >= 1, got {self.wavenumber}")
+        require_at_least(self, 0, "amplitude")
+        require_at_least(self, 1, "wavenumber")
         require(self.cylinder[2] > 0, "cylinder", f"radius must be > 0, got {self.cylinder[2]}")
         require(self.kind != "cylinder" or self.dim == 2, "kind", "the cylinder case is 2D")
         require(self.v0 is None or len(self.v0) == self.dim, "v0", f"needs {self.dim} components, got {self.v0}")
@@ -139,16 +136,15 @@ class Params:
                 f"must be a finite distance > 0 (or absent: push all), got {self.push_band}")
         require(self.wall_layers is None or self.wall_layers >= 1, "wall_layers",
                 f"must be >= 1, got {self.wall_layers}")
-        require(self.snapshots >= 0, "snapshots", f"must be >= 0, got {self.snapshots}")
-        require(self.profile_bins >= 1, "profile_bins", f"must be >= 1, got {self.profile_bins}")
-        require(self.sample_every >= 1, "sample_every", f"must be >= 1, got {self.sample_every}")
+        require_at_least(self, 0, "snapshots")
+        require_at_least(self, 1, "profile_bins", "sample_every")
         require(self.checkpoint_every is None or self.checkpoint_every > 0, "checkpoint_every",
                 f"must be > 0, got {self.checkpoint_every}")
         require(self.modes_every >= 0, "modes_every", f"must be >= 0 (0: off), got {self.modes_every}")
         require(all(len(n) == 3 and any(n) and all(float(c).is_integer() for c in n) for n in self.modes_k),
                 "modes_k", f"must be non-zero integer triples (n_x, n_y, n_z), got {list(self.modes_k)}")
-        require(self.modes_max_lag > 0, "modes_max_lag", f"must be > 0, got {self.modes_max_lag}")
-        require(self.modes_blocks >= 2, "modes_blocks", f"must be >= 2, got {self.modes_blocks}")
+        require_above(self, 0, "modes_max_lag")
+        require_at_least(self, 2, "modes_blocks")
         pr = self.problem
         require(not (self.modes_every and self.restart), "restart",
                 "the Fourier modes (modes_every) are not kept in checkpoints: set modes_every = 0 to restart")

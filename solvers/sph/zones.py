@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from couplet.solvers.common.output import write_group
 from couplet.solvers.particles import zone_modes
 from couplet.solvers.particles.fluctuations import box_wavevectors, equal_time_variance
 
@@ -205,12 +206,7 @@ def write_h5(path, rep: dict) -> None:
         f.attrs["components"] = ",".join(rep["components"])
         f.create_dataset("k", data=rep["k"])
         for i, z in enumerate(rep["zones"]):
-            g = f.create_group(f"zone{i}")
-            for key, val in z.items():
-                if np.ndim(val) == 0:
-                    g.attrs[key] = val
-                else:
-                    g.create_dataset(key, data=np.asarray(val))
+            write_group(f.create_group(f"zone{i}"), z)
         for name in ("profile", "spatial"):
             g = f.create_group(name)
             for key, val in rep[name].items():
