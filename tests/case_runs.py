@@ -17,6 +17,18 @@ def couplet_run(case: str, out, *overrides: str, strict: bool = False, timeout: 
     return json.loads((out / "summary.json").read_text())
 
 
+def run_checked(case: str, out, *overrides: str) -> dict:
+    """`run_case` in process; the run must end ok with every check of the case's [metrics] passed.
+    Returns the metrics."""
+    from couplet.run.launch import run_case
+
+    summary = run_case(case, out=out, overrides=list(overrides), quiet=True)
+    assert summary["status"] == "ok", summary["error"]
+    failed = {k: c for k, c in summary["checks"].items() if not c["pass"]}
+    assert not failed, failed
+    return summary["metrics"]
+
+
 def assert_reduced_hybrid(m: dict, out) -> None:
     """The reduced hybrid Couette checks (DPD and MD): mean error within 10 % of U at each sampled time
     (one realisation: the cell means' noise is 0.03-0.05 of U), steady cells within 5 %, density near the

@@ -1,6 +1,7 @@
 """The SDPD fluctuation case (cases/sdpd-correlations): reduced size in-process, full size opt-in."""
 import h5py
 import pytest
+from case_runs import run_checked
 
 from couplet.interface.errors import ConfigError
 from couplet.run.case import load_case
@@ -44,9 +45,4 @@ def test_modes_need_a_periodic_3d_sdpd_box():
 
 @pytest.mark.slow
 def test_sdpd_correlations_full_case_meets_its_metrics(tmp_path):
-    from couplet.run.launch import run_case
-
-    summary = run_case("sdpd-correlations", out=tmp_path, quiet=True)
-    assert summary["status"] == "ok", summary["error"]
-    failed = {k: c for k, c in summary["checks"].items() if not c["pass"]}
-    assert not failed, failed
+    run_checked("sdpd-correlations", tmp_path)

@@ -2,6 +2,7 @@
 at reduced size in-process (truncated against periodic) and at full size opt-in."""
 import numpy as np
 import pytest
+from case_runs import run_checked
 
 from couplet.interface.errors import ConfigError
 from couplet.run.case import load_case
@@ -134,9 +135,4 @@ def test_truncated_domain_refuses_what_it_cannot_do():
 
 @pytest.mark.slow
 def test_sdpd_truncated_full_case_meets_its_metrics(tmp_path):
-    from couplet.run.launch import run_case
-
-    summary = run_case("sdpd-truncated", out=tmp_path, quiet=True)
-    assert summary["status"] == "ok", summary["error"]
-    failed = {k: c for k, c in summary["checks"].items() if not c["pass"]}
-    assert not failed, failed
+    run_checked("sdpd-truncated", tmp_path)

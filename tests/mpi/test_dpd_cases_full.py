@@ -4,18 +4,9 @@ dpd-equilibrium also runs at dt = 0.01 (LAMMPS: kT = 1.008, p = 23.71) and with 
 dt = 0.01 (small-dt literature pressure 23.64), and on 2 ranks.
 """
 import pytest
-
-from couplet.run.launch import run_case
+from case_runs import run_checked as checked
 
 pytestmark = [pytest.mark.mpi, pytest.mark.slow]
-
-
-def checked(tmp_path, name, *overrides):
-    summary = run_case(name, out=tmp_path, overrides=list(overrides), quiet=True)
-    assert summary["status"] == "ok", summary["error"]
-    failed = {k: c for k, c in summary["checks"].items() if not c["pass"]}
-    assert not failed, failed
-    return summary["metrics"]
 
 
 @pytest.mark.parametrize("name", ["dpd-equilibrium", "dpd-poiseuille-periodic", "dpd-couette-walls", "dpd-correlations"])
