@@ -52,7 +52,12 @@ class Prepared:
 
     def evaluate(self, query, table) -> np.ndarray:
         """Values at `query` from a `table` of the source values."""
-        return self.sampler.operator(self.source, self._query(query)) @ table
+        return self.evaluate_checked(self._query(query), table)
+
+    def evaluate_checked(self, q: np.ndarray, table) -> np.ndarray:
+        """`evaluate` at query points checked already (float64 [m, d], finite): the Uniface checks
+        a fetch's points once for all the frames it samples."""
+        return self.sampler.operator(self.source, q) @ table
 
     def _missing(self, q, rows) -> SamplingError:
         i = int(rows[0])
@@ -70,8 +75,7 @@ class PreparedNearest(Prepared):
         order, self._start = kernels.grid_sort(src3, self._lo, self._h, self._nc)
         self._sorted, self._order = src3[order], order
 
-    def evaluate(self, query, values):
-        q = self._query(query)
+    def evaluate_checked(self, q, values):
         r = self.sampler.r
         idx, _ = kernels.k_nearest(kernels.pad3(q), self._sorted, self._order, self._start, self._lo, self._h,
                                    self._nc, 1, r * r)
@@ -101,8 +105,7 @@ class PreparedRadial(Prepared):
         vals = np.asarray(values, dtype=np.float64)
         return np.ascontiguousarray(vals.reshape(len(vals), -1)[self._order]), vals.ndim == 2
 
-    def evaluate(self, query, table):
-        q = self._query(query)
+    def evaluate_checked(self, q, table):
         vals, vector = table
         out, missing = _radial(kernels.pad3(q), *self._xyz, self._start, self._lo, self._h, self._nc, self._reach,
                                self.r, vals, self.mode, self.param)

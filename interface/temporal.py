@@ -209,8 +209,8 @@ class Extrapolate(Hold):
         n = len(stamps)
         if n < 2 or t <= stamps[-1]:
             return super().weights(stamps, t)
-        s1 = stamps[-1]
-        a = (t - s1) / (s1 - stamps[-2])
+        s1 = float(stamps[-1])                 # Python floats: the same doubles, fewer numpy scalars
+        a = (t - s1) / (s1 - float(stamps[-2]))
         return np.array([n - 1, n - 2]), np.array([1.0 + a, -a])
 
 

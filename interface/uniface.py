@@ -78,7 +78,7 @@ class Uniface:
         self._queries: list[tuple[np.ndarray, int]] = []     # the last few distinct queries, with their ids
         self._query_count = 0
         self._arrivals = 0                  # messages received: a selection of frames holds until one comes
-        self._selected: dict[tuple[str, int], tuple] = {}
+        self._selected: dict[tuple[str, int], _Selection] = {}
         self._closed = False
         self.seconds = {"push": 0.0, "commit": 0.0, "fetch": 0.0, "wait": 0.0}
         self.frames_sent = 0   # frames sent to peer ranks (smart send skips peers outside the spans)
@@ -89,13 +89,14 @@ class Uniface:
     def _where(self, op: str, field: str | None = None) -> str:
         return f"{self.uri}: {op}" + (f"({field!r})" if field is not None else "")
 
-    def _points(self, points, op: str, field: str) -> np.ndarray:
+    def _points(self, points, op: str, field: str, finite: bool = True) -> np.ndarray:
+        """points as float [N, dim]; checked finite unless `finite` is False (the caller checks)."""
         pts = np.asarray(points, dtype=float)
         if pts.ndim == 1 and pts.size == self.dim:
             pts = pts.reshape(1, self.dim)
         if pts.ndim != 2 or pts.shape[1] != self.dim:
             raise ValueError(f"{self._where(op, field)}: points must have shape (N, {self.dim}), got {pts.shape}")
-        if not np.isfinite(pts).all():
+        if finite and not np.isfinite(pts).all():
             raise ValueError(f"{self._where(op, field)}: points contain NaN or inf")
         return pts
 
@@ -296,27 +297,28 @@ class Uniface:
         """Values of field `name` at points [M, dim] and time t (of the peer's commits at `iteration`);
         [M] or [M, k] as pushed."""
         t0 = time.perf_counter()
-        what = self._where("fetch", name)
-        query = self._points(points, "fetch", name)
-        t = self._time(t, what)
-        if not isinstance(spatial, SpatialSampler) or not isinstance(temporal, TemporalSampler):
+        query = self._points(points, "fetch", name, finite=False)
+        qid = self._query_id(query, name)          # checks the points that are not among the last few
+        t = float(t)
+        if not (math.isfinite(t) and isinstance(spatial, SpatialSampler) and isinstance(temporal, TemporalSampler)):
+            what = self._where("fetch", name)
+            self._time(t, what)
             raise ValueError(f"{what}: expected a spatial and a temporal sampler, got {spatial!r}, {temporal!r}")
-        stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch"))
+        k = iteration if type(iteration) is int and iteration >= 0 else self._iteration(iteration, "fetch")
+        sel = self._select(name, t, temporal, None, k)
         try:
-            idx, weights = temporal.weights(stamps, t)
-            groups: dict[Any, list] = {}      # frames on the same points: (weight, frames, values) per stamp
-            for j, w in zip(np.asarray(idx).tolist(), np.asarray(weights).tolist()):
-                fs = frames(stamps[j])
-                key = tuple((f.peer, id(f.points)) for f in fs)
-                vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
-                groups.setdefault(key, []).append((w, fs, vals))
-            out = None
-            qid = self._query_id(query)
-            for key, parts in groups.items():
-                part = self._sample(name, key, query, qid, spatial, parts)
-                out = part if out is None else out + part
+            idx, weights = sel.weights(temporal, t)
+            out = self._recombine(name, sel, idx, weights, qid, spatial)
+            if out is None:
+                items = []
+                for key, parts in sel.plan(idx, weights):
+                    part, item = self._sample(name, key, query, qid, spatial, parts)
+                    out = part if out is None else out + part
+                    items.append(item)
+                if None not in items:
+                    sel.keep(qid, spatial, idx, items)
         except SamplingError as exc:
-            raise self._sampling_error(exc, what, name, t) from None
+            raise self._sampling_error(exc, self._where("fetch", name), name, t) from None
         self.seconds["fetch"] += time.perf_counter() - t0
         return out if self._vector.get(name) else out[:, 0]
 
@@ -327,43 +329,65 @@ class Uniface:
         return SamplingError(f"{what} from domain {self.peer_domain!r} at t = {t:g}: {exc};"
                              f" stamps held for {name!r}: {shown}")
 
-    def _select(self, name: str, t: float, temporal: TemporalSampler, what: str, iteration: int = 0):
-        """(the stamps a fetch at t reads, stamp -> its frames). An explicit coupling's fetches between two
+    def _select(self, name: str, t: float, temporal: TemporalSampler, what: str | None, iteration: int = 0):
+        """The _Selection of the frames a fetch at t reads. An explicit coupling's fetches between two
         exchanges read the same frames: the selection is kept until a message arrives, a frame is
         dropped or this side commits."""
         tq = t
         if temporal.lagged and self._last_commit is not None:
             tq = min(t, self._last_commit)    # explicit coupling: the peer's data up to my last exchange
         hit = self._selected.get((name, iteration))
-        if hit is not None and hit[:4] == (temporal, tq, self._arrivals, self._log.version):
-            return hit[4], hit[5]
+        if hit is not None and hit.temporal is temporal and hit.tq == tq and hit.arrivals == self._arrivals \
+                and hit.version == self._log.version:
+            return hit
+        what = what or self._where("fetch", name)
         needed, cover = self._wait(temporal.horizon(tq), tq, what, temporal.needs_frame_at_horizon, iteration)
         if not self._log.has(name):
             raise ValueError(f"{what}: unknown field {name!r}; domain {self.peer_domain!r} pushed"
                              f" {self._log.fields or 'no fields yet'}")
         lo, hi = temporal.span(tq)
-        stamps, held = self._log.stamps(name, lo, min(hi, cover), iteration), {}
+        sel = _Selection(self._log, name, iteration, self._log.stamps(name, lo, min(hi, cover), iteration),
+                         temporal, tq, self._arrivals, self._log.version)
+        self._selected[(name, iteration)] = sel
+        return sel
 
-        def frames(s):
-            fs = held.get(s)
-            if fs is None:
-                fs = held[s] = self._log.at(name, s, iteration)
-            return fs
-        self._selected[(name, iteration)] = (temporal, tq, self._arrivals, self._log.version, stamps, frames)
-        return stamps, frames
-
-    def _query_id(self, query: np.ndarray) -> int:
+    def _query_id(self, query: np.ndarray, name: str) -> int:
         """A number for the query points, the same while they come back among the last few queries
-        (one comparison per fetch, whatever the number of frame sets the fetch reads)."""
+        (one comparison per fetch, whatever the number of frame sets the fetch reads); new points are
+        checked finite (those kept were: NaN equals nothing)."""
         queries = self._queries
-        for i, (q, qid) in enumerate(queries):
-            if _same(q, query):
-                queries.append(queries.pop(i))
-                return qid
+        for i in range(len(queries) - 1, -1, -1):
+            if _same(queries[i][0], query):
+                if i != len(queries) - 1:
+                    queries.append(queries.pop(i))
+                return queries[-1][1]
+        if not np.isfinite(query).all():
+            raise ValueError(f"{self._where('fetch', name)}: points contain NaN or inf")
         self._query_count += 1
         queries.append((query.copy(), self._query_count))
         del queries[:-4]
         return self._query_count
+
+    def _recombine(self, name: str, sel: "_Selection", idx: tuple, weights: list, qid: int,
+                   spatial) -> np.ndarray | None:
+        """sum_j w_j values_j at the query from each frame's values kept by an earlier fetch of this
+        selection at the same points and stamps, while the cache still holds them (touched as _sample
+        touches it, so the same entries stay); None when there are none."""
+        items = sel.kept(qid, spatial, idx)
+        if items is None:
+            return None
+        cache = self._cache.get(name)
+        for c, ckey, entry, results, rkey, hit in items:
+            if c is not cache or cache.get(ckey) is not entry or entry["op"] is not None or \
+                    entry["moving"].get(qid) is not results or results.get(rkey) is not hit:
+                return None
+        out = None
+        for (_, ckey, entry, _, _, hit), w in zip(items, weights):     # one frame per group, in stamp order
+            cache.move_to_end(ckey)
+            entry["moving"].move_to_end(qid)
+            part = w * hit[1]
+            out = part if out is None else out + part
+        return out
 
     def _sample(self, name, key, query, qid, spatial, parts):
         """The frames' values at the query. A query goes through the sampler prepared once on the frame
@@ -371,7 +395,9 @@ class Uniface:
         points and another time only recombines them (particles that fetch at their own positions).
         A query that comes back for other values on the same points (fixed query points, frames whose
         points did not move) gets the sampling operator: one mat-vec per fetch from then on.
-        parts: (weight, frames, values) per stamp of the group."""
+        parts: (weight, frames, values, ids of the frames' values) per stamp of the group. Returns
+        (the values, what _recombine needs to reuse them: None unless they came from one frame's
+        values kept at the query)."""
         frames = parts[0][1]
         cache = self._cache.get(name)
         if cache is None:
@@ -394,16 +420,15 @@ class Uniface:
         if entry["op"] is not None and (entry["qid"] == qid or _same(entry["query"], query)):
             entry["qid"] = qid
             vals = _blend(parts)
-            return entry["op"] @ (vals if index is None else vals[index])
+            return entry["op"] @ (vals if index is None else vals[index]), None
         moving = entry["moving"]      # query id -> {frame values ids: (frames, values at query)}, newest last
         results = moving.get(qid)
-        w, fs, v = parts[0]
-        rkey = tuple(id(f.values) for f in fs)
+        w, fs, v, rkey = parts[0]
         if results is not None and entry["op"] is None and (len(parts) > 1 or rkey not in results):
             entry["op"] = spatial.operator(entry["source"], query)    # the query came back for other values
             entry["query"], entry["qid"] = query.copy(), qid
             vals = _blend(parts)
-            return entry["op"] @ (vals if index is None else vals[index])
+            return entry["op"] @ (vals if index is None else vals[index]), None
         if results is None:
             if entry["prepared"] is None:
                 entry["prepared"] = spatial.prepare(entry["source"])
@@ -414,7 +439,7 @@ class Uniface:
         prepared = entry["prepared"]
         if len(parts) > 1:          # several stamps on these points: one evaluation of their blend
             vals = _blend(parts)
-            return prepared(query, vals if index is None else vals[index])
+            return prepared.evaluate_checked(query, prepared.table(vals if index is None else vals[index])), None
         hit = results.get(rkey)
         if hit is None:
             tables = entry["tables"]            # the frame's values in the evaluator's order, once
@@ -423,10 +448,10 @@ class Uniface:
                 table = tables[rkey] = (fs, prepared.table(v if index is None else v[index]))
                 for old in list(tables)[:-4]:
                     del tables[old]
-            hit = results[rkey] = (fs, prepared.evaluate(query, table[1]))
+            hit = results[rkey] = (fs, prepared.evaluate_checked(query, table[1]))
             for old in list(results)[:-4]:
                 del results[old]
-        return w * hit[1]
+        return w * hit[1], (cache, ckey, entry, results, rkey, hit)
 
     def fetch_points(self, name: str, t: float, temporal: TemporalSampler | None = None,
                      iteration: int = 0) -> np.ndarray:
@@ -456,12 +481,12 @@ class Uniface:
         what = self._where("fetch_points" if which == 0 else "fetch_values", name)
         temporal = temporal or ExactTime()
         t = self._time(t, what)
-        stamps, frames = self._select(name, t, temporal, what, self._iteration(iteration, "fetch_values"))
+        sel = self._select(name, t, temporal, what, self._iteration(iteration, "fetch_values"))
         try:
-            idx, _ = temporal.weights(stamps, t)
+            idx, _ = temporal.weights(sel.stamps, t)
         except SamplingError as exc:
             raise self._sampling_error(exc, what, name, t) from None
-        fs = frames(stamps[idx[0]])
+        fs = sel.frames(int(idx[0]))[0]
         return np.concatenate([f.points if which == 0 else f.values for f in fs])
 
     # ------------------------------------------------------------------ control
@@ -515,10 +540,76 @@ class Uniface:
         self.close()
 
 
+class _Selection:
+    """The frames a fetch of one field and iteration reads with one temporal sampler at the
+    (lagged) time tq, valid while `arrivals` and the log's `version` hold: the stamps, each stamp's
+    frames (with the key of their points and their values), and the plan of the last fetch time."""
+
+    __slots__ = ("temporal", "tq", "arrivals", "version", "stamps", "_log", "_name", "_iteration", "_frames",
+                 "_t", "_weights", "_groups", "_kept")
+
+    def __init__(self, log: FrameLog, name: str, iteration: int, stamps: np.ndarray, temporal, tq, arrivals,
+                 version):
+        self._log, self._name, self._iteration, self.stamps = log, name, iteration, stamps
+        self.temporal, self.tq, self.arrivals, self.version = temporal, tq, arrivals, version
+        self._frames: dict[int, tuple] = {}
+        self._t, self._weights = None, None
+        self._groups: dict[tuple, list] = {}
+        self._kept: dict[tuple, tuple] = {}
+
+    def frames(self, j: int) -> tuple:
+        """(frames of stamp j in peer order, the key of their points, their values, the ids of those)."""
+        got = self._frames.get(j)
+        if got is None:
+            fs = self._log.at(self._name, self.stamps[j], self._iteration)
+            vals = fs[0].values if len(fs) == 1 else np.concatenate([f.values for f in fs])
+            got = self._frames[j] = (fs, tuple((f.peer, id(f.points)) for f in fs), vals,
+                                     tuple(id(f.values) for f in fs))
+        return got
+
+    def weights(self, temporal: TemporalSampler, t: float) -> tuple[tuple, list]:
+        """(stamp indices, weights) of the temporal sampler at t, kept for the last t (the fetches of
+        one step at one time weigh once)."""
+        if t != self._t:
+            self._t = None
+            idx, w = temporal.weights(self.stamps, t)
+            self._weights = (tuple(np.asarray(idx).tolist()), np.asarray(w).tolist())
+            self._t = t
+        return self._weights
+
+    def plan(self, idx: tuple, weights: list) -> list:
+        """[(key of the points, [(weight, frames, values, value ids) per stamp])]: the stamps grouped by
+        frames on the same points, in the order of their first stamp."""
+        groups = self._groups.get(idx)
+        if groups is None:
+            found: dict[Any, list] = {}
+            for pos, j in enumerate(idx):
+                found.setdefault(self.frames(j)[1], []).append(pos)
+            groups = self._groups[idx] = list(found.items())
+        plan = []
+        for key, at in groups:
+            parts = []
+            for pos in at:
+                fs, _, vals, ids = self.frames(idx[pos])
+                parts.append((weights[pos], fs, vals, ids))
+            plan.append((key, parts))
+        return plan
+
+    def keep(self, qid: int, spatial, idx: tuple, items: list) -> None:
+        """Remember how a fetch of the stamps idx (one frame per group) was answered at query qid."""
+        if len(self._kept) > 8:
+            self._kept.clear()
+        self._kept[(qid, id(spatial), idx)] = (spatial, items)
+
+    def kept(self, qid: int, spatial, idx: tuple) -> list | None:
+        got = self._kept.get((qid, id(spatial), idx))
+        return None if got is None or got[0] is not spatial else got[1]
+
+
 def _blend(parts) -> np.ndarray:
     """sum_j w_j values_j of one group's stamps."""
     out = 0.0
-    for w, _, vals in parts:
+    for w, _, vals, _ in parts:
         out = out + w * vals
     return out
 

@@ -184,6 +184,7 @@ class LayerConstraint:
         self._col = {role: (dim if role == "density" and state else 0) for role, (_, _, _, state) in recv.items()}
         self._normals = np.zeros((0, 3))
         self._rows = np.zeros(0, np.int64)     # own BUFFER rows (classify)
+        self._rows_x = (None, None)            # (layout, their positions): the same for density and velocity
         self._region_args = region.kernel_args()
         if region.periodic.any():              # the interface adds the periodic images
             for uniface, _, _ in links:
@@ -263,18 +264,28 @@ class LayerConstraint:
         p = system.p
         self._rows = classify_rows(p.x, system.origin, p.type, p.wlocal, p.n, system.dim, self.region.buffer,
                                    *self._region_args, system.mode)
+        self._rows_x = (None, None)
+
+    def _at_rows(self, system) -> np.ndarray:
+        """Positions of the own BUFFER rows, computed once per layout (the density constraint and the
+        next step's velocity constraint query the same points)."""
+        layout, x = self._rows_x
+        if layout != system.layout:
+            x = system.physical(self._rows)
+            self._rows_x = (system.layout, x)
+        return x
 
     def impose(self, system, t: float) -> None:
         """Own BUFFER rows take the other program's velocity at time t."""
         rows = self._rows
         if self.t_k is not None and len(rows):
-            system.p.v[rows, :system.dim] = self.sample("velocity", system.physical(rows), t, ("rows", system.layout))
+            system.p.v[rows, :system.dim] = self.sample("velocity", self._at_rows(system), t, ("rows", system.layout))
 
     def after_density(self, system) -> None:
         """Own BUFFER rows take the number density rho_other / m (pressure_correction = "density")."""
         rows = self._rows
         if self.correction == "density" and self.t_k is not None and len(rows):
-            system.d[rows] = self.sample("density", system.physical(rows), system.t,
+            system.d[rows] = self.sample("density", self._at_rows(system), system.t,
                                          ("rows", system.layout)) / system.fluid.mass
 
     def normals(self, system):
