@@ -22,6 +22,16 @@ profiles a coupled case instead: one MPMD job as `couplet run` starts it, each p
 that time the per-step parts of the SPH system and of its LayerConstraint in the main thread's CPU time
 (time.thread_time: the interface's progress thread and sleeps while waiting are not charged; a probe
 costs about 1 us), printed as ms per step of that program (parts nest: `step` contains the others).
+
+    python scripts/bench_sph.py --coupling sph-couette-transient --baseline e56ec41 --runs 3 --set run.t_end=0.05
+
+compares this checkout with the commit REV instead (a temporary git worktree with its own venv,
+scripts/compare_runs.py's old_checkout; `--old-dir DIR` keeps it, and its compiled kernels, for the
+next call): each side's `couplet run` of the case, alternated old, new, old, new ... in one job after
+an untimed run of each, with a probe (a sitecustomize on PYTHONPATH, so it needs nothing of either
+side's code but SphSystem.step) that records each program's main-thread CPU time (time.thread_time)
+from the start of its first step to the end of its last, exchanges and measurements included;
+printed as ms per step, the median over the runs and the ratio new / old of the medians per domain.
 """
 from __future__ import annotations
 
@@ -29,6 +39,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -170,6 +181,108 @@ def coupling_profile(case_name: str, overrides: list[str]) -> dict:
     return out
 
 
+# A sitecustomize put on PYTHONPATH of both sides' programs: wraps SphSystem.step when its module
+# loads, and writes the main thread's CPU time from the first step's start to the last step's end.
+STEP_PROBE = r"""
+import atexit, importlib.abc, json, os, sys, time
+
+_T = {"first": None, "last": None, "steps": 0}
+
+
+def _patch(module):
+    cls = module.SphSystem
+    step = cls.step
+
+    def timed(self):
+        t = time.thread_time()
+        if _T["first"] is None:
+            _T["first"] = t
+        step(self)
+        _T["last"] = time.thread_time()
+        _T["steps"] += 1
+    cls.step = timed
+
+
+class _Hook(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name != "couplet.solvers.sph.system":
+            return None
+        for finder in sys.meta_path:
+            spec = None if finder is self else getattr(finder, "find_spec", lambda *a: None)(name, path, target)
+            if spec is not None:
+                run = spec.loader.exec_module
+                spec.loader.exec_module = lambda module: (run(module), _patch(module))
+                return spec
+        return None
+
+
+def _write():
+    argv = sys.argv
+    if _T["steps"] == 0 or "--domain" not in argv or "--out" not in argv:
+        return
+    domain, out = argv[argv.index("--domain") + 1], argv[argv.index("--out") + 1]
+    rank = os.environ.get("PMI_RANK", "0")           # the rank in the whole job
+    with open(os.path.join(out, domain, f"step_probe.{rank}.json"), "w") as f:
+        json.dump({"steps": _T["steps"], "cpu_s": _T["last"] - _T["first"]}, f)
+
+
+sys.meta_path.insert(0, _Hook())
+atexit.register(_write)
+"""
+
+
+def probe_run(couplet: str, cwd: Path, case: str, out: Path, overrides: list[str], probe_dir: Path) -> dict:
+    """One `couplet run` of the case under the step probe: {domain: ms per step (its first rank)}."""
+    cmd = [couplet, "run", str(cwd / "cases" / case), "--out", str(out)]
+    for item in overrides:
+        cmd += ["--set", item]
+    env = dict(os.environ, PYTHONPATH=str(probe_dir))
+    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
+    found = {}
+    for f in sorted(out.glob("*/step_probe.*.json"), key=lambda f: -int(f.name.split(".")[1])):
+        found[f.parent.name] = json.loads(f.read_text())     # the domain's lowest job rank last
+    if res.returncode != 0 or not found:
+        raise RuntimeError(f"{couplet} run {case} failed ({res.returncode}): {(res.stdout + res.stderr)[-2000:]}")
+    return {dom: 1e3 * v["cpu_s"] / v["steps"] for dom, v in found.items()}
+
+
+def baseline_compare(case: str, overrides: list[str], ref: str, runs: int, old_dir: str | None) -> dict:
+    """ms per step of each domain of `case`, this checkout against commit `ref`, alternated in one job."""
+    here = Path(__file__).resolve().parent
+    sys.path.insert(0, str(here))
+    from compare_runs import ROOT, old_checkout, remove_checkout
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sph-"))
+    where = Path(old_dir) if old_dir else tmp / "old"
+    probe_dir = tmp / "probe"
+    probe_dir.mkdir()
+    (probe_dir / "sitecustomize.py").write_text(STEP_PROBE)
+    sides = {"old": (old_checkout(ref, where), where), "new": (str(Path(sys.executable).parent / "couplet"), ROOT)}
+    times = {"old": [], "new": []}
+    load = [os.getloadavg()]
+    try:
+        for k in range(runs + 1):               # run 0 of each side: untimed (compiled kernels, file cache)
+            for side, (couplet, cwd) in sides.items():
+                got = probe_run(couplet, cwd, case, tmp / f"{side}-{k}", overrides, probe_dir)
+                if k:
+                    times[side].append(got)
+                    print(f"run {k} {side}: " + ", ".join(f"{d} {v:.4f}" for d, v in got.items()) + " ms/step",
+                          flush=True)
+        load.append(os.getloadavg())
+    finally:
+        if not old_dir:
+            remove_checkout(where)
+        shutil.rmtree(tmp, ignore_errors=True)
+    result = {"case": case, "overrides": overrides, "ref": ref, "runs": runs, "loadavg": load, "domains": {}}
+    for dom in times["new"][0]:
+        old = [t[dom] for t in times["old"]]
+        new = [t[dom] for t in times["new"]]
+        result["domains"][dom] = {"old_ms": old, "new_ms": new, "old_median": float(np.median(old)),
+                                  "new_median": float(np.median(new)),
+                                  "ratio": float(np.median(new) / np.median(old))}
+    return result
+
+
 def _pysph_python(arg: str | None) -> str | None:
     candidates = [arg] if arg else [sys.executable]
     for py in candidates:
@@ -192,7 +305,23 @@ def main(argv=None) -> dict:
     ap.add_argument("--out", default=None)
     ap.add_argument("--coupling", metavar="CASE", default=None, help="profile a coupled SPH case instead")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--baseline", metavar="REV", default=None,
+                    help="with --coupling: main-thread CPU per step against commit REV, alternated in one job")
+    ap.add_argument("--runs", type=int, default=3, help="timed runs of each side with --baseline")
+    ap.add_argument("--old-dir", default=None, help="with --baseline: keep REV's checkout here (reused)")
     args = ap.parse_args(argv)
+    if args.coupling and args.baseline:
+        result = baseline_compare(args.coupling, args.overrides, args.baseline, args.runs, args.old_dir)
+        print(f"{args.coupling} {' '.join(args.overrides)}: main-thread CPU ms per step, {args.runs} runs "
+              f"alternated; load average {result['loadavg'][0][0]:.2f} -> {result['loadavg'][-1][0]:.2f}")
+        print(f"{'domain':<10} {args.baseline + ' (old)':>22} {'this checkout (new)':>22} {'new/old':>8}")
+        for dom, r in result["domains"].items():
+            print(f"{dom:<10} {r['old_median']:22.4f} {r['new_median']:22.4f} {r['ratio']:8.3f}"
+                  f"   (old {', '.join(f'{v:.3f}' for v in r['old_ms'])}; new {', '.join(f'{v:.3f}' for v in r['new_ms'])})")
+        if args.out:
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.out).write_text(json.dumps(result, indent=1))
+        return result
     if args.coupling:
         result = coupling_profile(args.coupling, args.overrides)
         for dom, prof in result.items():

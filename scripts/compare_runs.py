@@ -105,13 +105,25 @@ def verdict(old, new, rtol: float, atol: float) -> str:
 
 
 def old_checkout(ref: str, where: Path) -> str:
-    """A worktree of ref with its own couplet installed; returns its `couplet` command."""
+    """A worktree of ref with its own couplet installed; returns its `couplet` command. A folder
+    `where` that holds such a checkout of ref already is reused (with its compiled kernels)."""
+    couplet = where / ".venv/bin/couplet"
+    if couplet.exists():
+        head = subprocess.run(["git", "-C", str(where), "rev-parse", "HEAD"], capture_output=True, text=True)
+        want = subprocess.run(["git", "-C", str(ROOT), "rev-parse", ref], capture_output=True, text=True)
+        if head.returncode == 0 and head.stdout.strip() == want.stdout.strip():
+            return str(couplet)
+        raise SystemExit(f"{where} holds another checkout than {ref}: remove it or name another folder")
     subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(where), ref],
                    check=True, capture_output=True)
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(where / ".venv")], check=True)
     subprocess.run([str(where / ".venv/bin/pip"), "install", "-q", "--no-deps", "-e", str(where)],
                    check=True, capture_output=True)
-    return str(where / ".venv/bin/couplet")
+    return str(couplet)
+
+
+def remove_checkout(where: Path) -> None:
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(where)], capture_output=True)
 
 
 def main(argv=None) -> int:
@@ -121,6 +133,8 @@ def main(argv=None) -> int:
     parser.add_argument("--rtol", type=float, default=1e-10, help="relative difference called round-off")
     parser.add_argument("--atol", type=float, default=1e-15, help="absolute difference called round-off")
     parser.add_argument("--json", default="", help="also write the comparison to this file")
+    parser.add_argument("--old-dir", default="", help="keep the old checkout (and its compiled kernels) here,"
+                        " reused by the next call with the same --ref")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="an override for both sides, after the short ones (repeatable)")
     args = parser.parse_args(argv)
@@ -128,14 +142,15 @@ def main(argv=None) -> int:
     cases = args.cases.split(",") if args.cases else sorted(p.parent.name for p in ROOT.glob("cases/*/case.toml"))
     new_couplet = shutil.which("couplet", path=str(Path(sys.executable).parent)) or "couplet"
     tmp = Path(tempfile.mkdtemp(prefix="compare-runs-"))
+    where = Path(args.old_dir).resolve() if args.old_dir else tmp / "old"
     rows, bad = [], 0
     try:
-        old_couplet = old_checkout(args.ref, tmp / "old")
+        old_couplet = old_checkout(args.ref, where)
         for case in cases:
-            if not (tmp / "old" / "cases" / case / "case.toml").exists():
+            if not (where / "cases" / case / "case.toml").exists():
                 print(f"{case}: new case (not in {args.ref})")
                 continue
-            old = run_case(old_couplet, tmp / "old", case, tmp / "runs-old" / case, args.set)
+            old = run_case(old_couplet, where, case, tmp / "runs-old" / case, args.set)
             new = run_case(new_couplet, ROOT, case, tmp / "runs-new" / case, args.set)
             if isinstance(old, str) or isinstance(new, str):
                 bad += 1
@@ -156,8 +171,9 @@ def main(argv=None) -> int:
                 if r["case"] == case and r["verdict"] not in ("identical",):
                     print(f"    {r['metric']}: {r['old']!r} -> {r['new']!r}  [{r['verdict']}]")
     finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp / "old")],
-                       capture_output=True)
+        if not args.old_dir:
+            remove_checkout(where)
+        shutil.rmtree(tmp, ignore_errors=True)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     print(f"{len(rows)} numbers compared, {bad} problems")
