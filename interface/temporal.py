@@ -47,6 +47,11 @@ class TemporalSampler:
     def weights(self, stamps: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def weight_list(self, stamps: np.ndarray, t: float) -> tuple[tuple, list]:
+        """`weights` as a tuple of indices and a list of floats (what the Uniface's fetch reads)."""
+        idx, w = self.weights(stamps, t)
+        return tuple(np.asarray(idx).tolist()), np.asarray(w).tolist()
+
     def __repr__(self):
         params = ", ".join(f"{k}={v!r}" for k, v in vars(self).items())
         return f"{type(self).__name__}({params})"
@@ -193,9 +198,13 @@ class Hold(TemporalSampler):
         return (-math.inf, t)
 
     def weights(self, stamps, t):
+        idx, w = self.weight_list(stamps, t)
+        return np.array(idx), np.array(w)
+
+    def weight_list(self, stamps, t):
         if len(stamps) == 0:
             raise _no_frames(f"temporal {type(self).__name__}", t, -math.inf, t, stamps)
-        return np.array([len(stamps) - 1]), np.ones(1)
+        return (len(stamps) - 1,), [1.0]
 
 
 class Extrapolate(Hold):
@@ -205,13 +214,13 @@ class Extrapolate(Hold):
 
     kind = "extrapolate"
 
-    def weights(self, stamps, t):
+    def weight_list(self, stamps, t):
         n = len(stamps)
         if n < 2 or t <= stamps[-1]:
-            return super().weights(stamps, t)
-        s1 = float(stamps[-1])                 # Python floats: the same doubles, fewer numpy scalars
+            return super().weight_list(stamps, t)
+        s1 = float(stamps[-1])                 # Python floats: the same doubles as numpy's
         a = (t - s1) / (s1 - float(stamps[-2]))
-        return np.array([n - 1, n - 2]), np.array([1.0 + a, -a])
+        return (n - 1, n - 2), [1.0 + a, -a]
 
 
 TEMPORAL: dict[str, type[TemporalSampler]] = {cls.kind: cls for cls in (

@@ -572,8 +572,7 @@ class _Selection:
         one step at one time weigh once)."""
         if t != self._t:
             self._t = None
-            idx, w = temporal.weights(self.stamps, t)
-            self._weights = (tuple(np.asarray(idx).tolist()), np.asarray(w).tolist())
+            self._weights = temporal.weight_list(self.stamps, t)
             self._t = t
         return self._weights
 
