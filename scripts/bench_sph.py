@@ -310,6 +310,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--runs", type=int, default=3, help="timed runs of each side with --baseline")
     ap.add_argument("--old-dir", default=None, help="with --baseline: keep REV's checkout here (reused)")
     args = ap.parse_args(argv)
+    if args.baseline and not args.coupling:
+        ap.error("--baseline REV compares a coupled case: name it with --coupling CASE")
     if args.coupling and args.baseline:
         result = baseline_compare(args.coupling, args.overrides, args.baseline, args.runs, args.old_dir)
         print(f"{args.coupling} {' '.join(args.overrides)}: main-thread CPU ms per step, {args.runs} runs "
