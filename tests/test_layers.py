@@ -76,8 +76,7 @@ def test_the_third_party_test_program_uses_the_library_alone():
 
 
 MPI_MODULES = {"interface/transport/__init__.py", "interface/transport/mpi.py",      # the library's transport
-               "solvers/particles/decomposition.py", "solvers/particles/ghosts.py",  # the particle engine's
-               "solvers/particles/messages.py"}                                       # decomposition layer
+               "solvers/particles/decomposition.py"}            # the particle engine's decomposition module
 
 
 def test_mpi4py_is_imported_only_by_the_transport_and_the_decomposition_layer():
