@@ -62,12 +62,13 @@ class Setup:
     bin: float = 1.0                 # DPD bin size (x and y)
     window: int = 10                 # intervals averaged into the continuum's data
     lz: float = 3.0                  # DPD box along z
-    rho: float = 3.0
-    a: float = 25.0
-    gamma: float = 4.5
-    kT: float = 1.0
-    dt: float = 0.04
-    wall_thickness: float = 1.0
+    # the DPD fluid: the DPD program's own defaults (the standard Groot-Warren fluid)
+    rho: float = Params.rho
+    a: float = Params.a
+    gamma: float = Params.gamma
+    kT: float = Params.kT
+    dt: float = Params.dt
+    wall_thickness: float = Params.wall_thickness
     n_t: int = 180                   # DPD steps per interval (dt_comm = n_t dt)
     t_transient: float = 200.0       # coupled time before the sampling phase
     t_sample: float = 400.0          # sampling phase
