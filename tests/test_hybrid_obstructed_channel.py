@@ -133,6 +133,8 @@ def test_setup_refuses_bad_geometry():
         Setup.make({"blok": [1, 2, 3, 4]})
     with pytest.raises(ConfigError, match="dt_c"):
         Setup.make({"dt_c": 0.3})
+    with pytest.raises(ConfigError, match=r"dt: must be at most 0.04 for a = 25"):
+        Setup.make({"dt": 0.12})        # ran to the end before, density contrast 0.16, nothing said
 
 
 def test_the_case_file_loads_with_its_stated_geometry():

@@ -114,6 +114,9 @@ class Setup:
         need(self.lz >= 2.0, "lz", "the periodic z box needs >= 2 r_c")
         need(self.u_max * self.dt_c / self.h < 0.5, "dt_c", "the continuum's advective CFL U dt_c / h must be < 0.5")
         need(round(self.n_t * self.dt / self.dt_c, 9) % 1 == 0, "dt_c", "must divide dt_comm = n_t dt")
+        dt_safe = Params(rho=self.rho, a=self.a, gamma=self.gamma, kT=self.kT, dt=self.dt).dt_safe
+        need(self.dt <= dt_safe * (1 + 1e-9), "dt", f"must be at most {dt_safe:.3g} for a = {self.a:g}, gamma ="
+             f" {self.gamma:g} (beyond it velocity-Verlet DPD runs hot: the walled patch has no kT check)")
 
     @property
     def c2(self) -> float:
